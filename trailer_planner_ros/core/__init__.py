@@ -1,0 +1,18 @@
+"""ROS-free planning core: the n-trailer model, its Kumpera–Ruiz charts and the planner.
+
+Nothing in this package imports rclpy or a message package.
+"""
+
+from .chart import Chart, ChartFunctions, JointMargin, chart_functions, universal_configuration
+from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
+                     TrailerPlannerError, UnreachableError)
+from .model import Trajectory, simulate, simulate_commands, vector_fields, velocity
+from .pattern import Pattern, SINGULAR_TOLERANCE, validate_configuration
+
+__all__ = [
+    'Chart', 'ChartFunctions', 'JointMargin', 'chart_functions', 'universal_configuration',
+    'ChartDomainError', 'ConfigurationError', 'PatternError', 'PlanningError',
+    'TrailerPlannerError', 'UnreachableError',
+    'Trajectory', 'simulate', 'simulate_commands', 'vector_fields', 'velocity',
+    'Pattern', 'SINGULAR_TOLERANCE', 'validate_configuration',
+]

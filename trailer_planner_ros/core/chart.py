@@ -1,0 +1,653 @@
+"""The Kumpera–Ruiz chart of the n-trailer at a regular or singular base point (paper §3).
+
+For a base point p the chart is the map x = φ(ζ) of (ieee-regular-trailer-transformation)
+and (ieee-singular-trailer-transformation) together with the triangular feedback
+u1 = ν_n v1 + η_n v2, u2 = μ_n v2 that turns ζ' = τ1 v1 + τ2 v2 into the Kumpera–Ruiz
+system x' = κ1(x) u1 + κ2(x) u2 (ieee-trailer-as-kumpera), and its inverse
+v1 = ν̂ u1 + η̂ u2, v2 = μ̂ u2 (inverse-feedback-transformation).
+
+Construction
+------------
+* Base (NOTES.md item 1 fixes the paper's order of x1, x2):
+  tan branch: x1 = ξ1, x2 = ξ2, x3 = tan θ0, μ0 = cos θ0, ν0 = sec² θ0, η0 = 0;
+  cot branch: x1 = ξ2, x2 = ξ1, x3 = cot θ0, μ0 = sin θ0, ν0 = −csc² θ0, η0 = 0.
+* Joint i, regular: x_{i+3} = (s_i ν_{i−1} + c_i η_{i−1}) / (c_i μ_{i−1}),
+  μ_i = c_i μ_{i−1}; singular: x_{i+3} = c_i μ_{i−1} / (s_i ν_{i−1} + c_i η_{i−1}),
+  μ_i = s_i ν_{i−1} + c_i η_{i−1}; in both cases ν_i = L_{τ1^i} x_{i+3} and
+  η_i = L_{τ2^i} x_{i+3}.
+
+Because x_{i+3} depends on θ_i only through s_i, c_i, the derivative along τ1^i = ∂/∂θ_i
+has the closed forms ν_i = ν_{i−1} / (c_i² μ_{i−1}) (regular) and
+ν_i = −μ_{i−1} ν_{i−1} / (s_i ν_{i−1} + c_i η_{i−1})² (singular), which are used; η_i is
+built exactly as the Lie derivative along τ2^i on an expression graph
+(:mod:`.expr`), where τ2^i acts on the atoms sin θ0, cos θ0, s_k, c_k as the derivation
+Σ_{k<i} s_{k+1} c_{k+2}…c_i ∂/∂θ_k. The graph is generated once per pattern, compiled
+to straight-line Python (floats for one point, numpy arrays for many) and cached; the
+README gives the measured construction and evaluation times per n.
+
+Domain
+------
+ν_i and μ_i never vanish where the formulas are defined: regular joints need c_i ≠ 0,
+singular joints s_i ν_{i−1} + c_i η_{i−1} ≠ 0, the base cos θ0 ≠ 0 (tan) or
+sin θ0 ≠ 0 (cot). Each condition cuts the circle of one angle into sheets of length π,
+on each of which x_{i+3} is a diffeomorphism onto ℝ (a homography in tan or cot of
+θ_i − θ_{i−1}); the chart of p is the product of the sheets that contain p, and φ maps it
+diffeomorphically onto ℝ^{n+3} (the paper's V for n = 2). The *margin* of a joint is the
+sine of the angular distance to its sheet's boundary, in [−1, 1]: |cos θ0| or |sin θ0| at
+the base, |c_i| at a regular joint, |s_i ν + c_i η| / √(ν² + η²) at a singular one, with a
+negative sign when the configuration lies on another sheet. The configuration is in the
+chart exactly when every margin is positive.
+
+The chart is for the paper's model with unit hitch length; the planner rescales for L.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import functools
+import math
+import time
+from typing import Sequence
+
+import numpy as np
+
+from .errors import ChartDomainError, ConfigurationError, PatternError
+from .expr import Derivation, Graph, compile_graph, compile_source, emit_assignments, reachable
+from .pattern import Pattern, validate_configuration
+
+__all__ = ['Chart', 'ChartFunctions', 'chart_functions', 'universal_configuration',
+           'JointMargin']
+
+
+@dataclass(frozen=True)
+class JointMargin:
+    """The smallest margin of a configuration and the joint where it occurs.
+
+    Attributes
+    ----------
+    joint : int
+        0 for the base (θ0), i for joint i.
+    margin : float
+        Signed margin in [−1, 1].
+    """
+
+    joint: int
+    margin: float
+
+
+@dataclass(frozen=True)
+class ChartFunctions:
+    """Compiled formulas of a chart pattern (independent of the base point's sheet).
+
+    Attributes
+    ----------
+    pattern : Pattern
+    graph_size : int
+        Number of nodes of the expression graph after construction.
+    core_size : int
+        Number of generated assignments of the main evaluation function.
+    construction_time : float
+        Seconds spent building and compiling (the first use of the pattern).
+    """
+
+    pattern: Pattern
+    graph_size: int
+    core_size: int
+    construction_time: float
+    _core: object = field(repr=False)
+    _psi: object = field(repr=False)
+    _graph: Graph = field(repr=False)
+    _outputs: tuple = field(repr=False)
+    _lazy: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def trailers(self) -> int:
+        """Number of trailers n."""
+        return self.pattern.trailers
+
+    def core(self, atoms: Sequence) -> tuple:
+        """Evaluate (x3..x_{n+3}, ν_0, η_0, μ_0, …, ν_n, η_n, μ_n) from atom values."""
+        return self._core(*atoms)  # type: ignore[operator]
+
+    def psi_raw(self, x: Sequence, sheets: Sequence[int], trig: object) -> tuple:
+        """Evaluate the inverse chart with the math or numpy module ``trig``."""
+        return self._psi(x, sheets, trig)  # type: ignore[operator]
+
+    def theta_derivatives(self) -> object:
+        """Compiled ∂/∂θ_j of x3..x_{n+3} and of (ν_n, η_n, μ_n), j = 0..n (built lazily).
+
+        Returns a function of the atoms giving a flat tuple, row-major over the
+        n + 1 + 3 functions and the n + 1 angles.
+        """
+        if 'theta_derivatives' not in self._lazy:
+            graph = self._graph
+            n = self.trailers
+            xs = self._outputs[:n + 1]
+            feedback = self._outputs[-3:]
+            partial = [_partial_theta(graph, n, j) for j in range(n + 1)]
+            outputs = [partial[j](f) for f in list(xs) + list(feedback) for j in range(n + 1)]
+            compiled = compile_graph(graph, _atom_names(n), outputs, name='theta_derivatives')
+            self._lazy['theta_derivatives'] = compiled.function
+        return self._lazy['theta_derivatives']
+
+
+def _atom_names(n: int) -> list[str]:
+    return ['S0', 'C0'] + [f's{i}' for i in range(1, n + 1)] + [f'c{i}' for i in range(1, n + 1)]
+
+
+def _partial_theta(graph: Graph, n: int, k: int) -> Derivation:
+    """The derivation ∂/∂θ_k on the atoms (θ_k enters s_k, c_k and s_{k+1}, c_{k+1})."""
+    on_atoms: dict[str, int] = {}
+    if k == 0:
+        on_atoms['S0'] = graph.atom('C0')
+        on_atoms['C0'] = graph.neg(graph.atom('S0'))
+    else:
+        on_atoms[f's{k}'] = graph.atom(f'c{k}')
+        on_atoms[f'c{k}'] = graph.neg(graph.atom(f's{k}'))
+    if k + 1 <= n:
+        on_atoms[f's{k + 1}'] = graph.neg(graph.atom(f'c{k + 1}'))
+        on_atoms[f'c{k + 1}'] = graph.atom(f's{k + 1}')
+    return Derivation(graph, on_atoms)
+
+
+def _tau2_derivation(graph: Graph, n: int, level: int,
+                     partials: list[Derivation]) -> Derivation:
+    """L_{τ2^level} on functions of θ0..θ_level (the ξ components act on nothing here).
+
+    τ2^level has θ_k component s_{k+1} c_{k+2} … c_level for k < level and none on θ_level.
+    """
+    coefficients = []
+    for k in range(level):
+        coef = graph.atom(f's{k + 1}')
+        for j in range(k + 2, level + 1):
+            coef = graph.mul(coef, graph.atom(f'c{j}'))
+        coefficients.append(coef)
+    names = ['S0', 'C0'] + [f's{i}' for i in range(1, level + 1)] + \
+        [f'c{i}' for i in range(1, level + 1)]
+    on_atoms = {}
+    for name in names:
+        atom = graph.atom(name)
+        on_atoms[name] = graph.sum(graph.mul(coefficients[k], partials[k](atom))
+                                   for k in range(level))
+    return Derivation(graph, on_atoms)
+
+
+def _atom_level(name: str) -> int:
+    return 0 if name in ('S0', 'C0') else int(name[1:])
+
+
+@functools.lru_cache(maxsize=None)
+def chart_functions(pattern: Pattern) -> ChartFunctions:
+    """Build (once per pattern, then cached) the compiled chart formulas.
+
+    Parameters
+    ----------
+    pattern : Pattern
+
+    Returns
+    -------
+    ChartFunctions
+    """
+    if not isinstance(pattern, Pattern):
+        raise PatternError(f'expected a Pattern, got {type(pattern).__name__}')
+    started = time.perf_counter()
+    n = pattern.trailers
+    graph = Graph()
+    for name in _atom_names(n):
+        graph.atom(name)
+    partials = [_partial_theta(graph, n, k) for k in range(n + 1)]
+    S0, C0 = graph.atom('S0'), graph.atom('C0')
+
+    # Step 1: the base, tan or cot branch of θ0.
+    if pattern.branch == 'tan':
+        x = [graph.div(S0, C0)]
+        mu, nu = C0, graph.div(graph.one, graph.mul(C0, C0))
+    else:
+        x = [graph.div(C0, S0)]
+        mu, nu = S0, graph.neg(graph.div(graph.one, graph.mul(S0, S0)))
+    eta = graph.zero
+    levels = [(nu, eta, mu)]
+
+    # Step 2: one joint at a time, x_{i+3} and the new feedback (ν_i, η_i, μ_i).
+    for i in range(1, n + 1):
+        s, c = graph.atom(f's{i}'), graph.atom(f'c{i}')
+        numerator = graph.add(graph.mul(s, nu), graph.mul(c, eta))
+        if pattern.singular[i - 1]:
+            x_new = graph.div(graph.mul(c, mu), numerator)
+            nu_new = graph.neg(graph.div(graph.mul(mu, nu), graph.mul(numerator, numerator)))
+            mu_new = numerator
+        else:
+            mu_new = graph.mul(c, mu)
+            x_new = graph.div(numerator, mu_new)
+            nu_new = graph.div(nu, graph.mul(graph.mul(c, c), mu))
+        eta_new = _tau2_derivation(graph, n, i, partials)(x_new)
+        x.append(x_new)
+        nu, eta, mu = nu_new, eta_new, mu_new
+        levels.append((nu, eta, mu))
+
+    # Step 3: compile φ and all feedback levels in one function of the atoms.
+    outputs = tuple(x) + tuple(node for level in levels for node in level)
+    core = compile_graph(graph, _atom_names(n), outputs, name='chart_core')
+
+    # Step 4: the inverse chart ψ, interleaving the angle solves with the graph code.
+    psi = _compile_psi(graph, pattern, levels)
+    elapsed = time.perf_counter() - started
+    return ChartFunctions(pattern, len(graph), core.size, elapsed, core.function, psi,
+                          graph, outputs)
+
+
+def _compile_psi(graph: Graph, pattern: Pattern, levels: list[tuple[int, int, int]]) -> object:
+    """Generate ψ = φ⁻¹: θ0 from x3, then θ_i from x_{i+3} given θ0..θ_{i−1}.
+
+    Regular joint: tan(θ_i − θ_{i−1}) = (μ_{i−1} x_{i+3} − η_{i−1}) / ν_{i−1}.
+    Singular joint: with β = arctan(η_{i−1}/ν_{i−1}) and ω = θ_i − θ_{i−1} + β,
+    cot ω = x_{i+3} (ν² + η²) / (μ ν) − η / ν, ω on the sheet (mπ, mπ + π).
+    """
+    n = pattern.trailers
+    level_of = {}
+    for node in reachable(graph, [v for lv in levels[:-1] for v in lv]):
+        mask, level = graph.mask[node], 0
+        for bit, name in enumerate(graph.atom_names):
+            if mask >> bit & 1:
+                level = max(level, _atom_level(name))
+        level_of[node] = level
+    lines = ['def psi(x, m, T):', '    pi = T.pi']
+    if pattern.branch == 'tan':
+        lines.append('    th0 = T.arctan(x[2]) + m[0] * pi')
+    else:
+        lines.append('    th0 = 0.5 * pi - T.arctan(x[2]) + m[0] * pi')
+    lines += ['    S0 = T.sin(th0)', '    C0 = T.cos(th0)']
+    names = {graph.atom('S0'): 'S0', graph.atom('C0'): 'C0'}
+    for i in range(1, n + 1):
+        nu, eta, mu = levels[i - 1]
+        lines += emit_assignments(graph, [v for v, lv in level_of.items() if lv == i - 1],
+                                  names)
+        a, b, c = names[nu], names[eta], names[mu]
+        if pattern.singular[i - 1]:
+            lines += [f'    beta = T.arctan({b} / {a})',
+                      f'    w = 0.5 * pi - T.arctan(x[{i + 2}] * ({a} * {a} + {b} * {b})'
+                      f' / ({c} * {a}) - {b} / {a}) + m[{i}] * pi',
+                      f'    ph{i} = w - beta']
+        else:
+            lines.append(f'    ph{i} = T.arctan(({c} * x[{i + 2}] - {b}) / {a}) + m[{i}] * pi')
+        lines += [f'    th{i} = th{i - 1} + ph{i}', f'    s{i} = T.sin(ph{i})',
+                  f'    c{i} = T.cos(ph{i})']
+        names[graph.atom(f's{i}')] = f's{i}'
+        names[graph.atom(f'c{i}')] = f'c{i}'
+    thetas = ', '.join(f'th{i}' for i in range(n + 1))
+    if pattern.branch == 'tan':
+        lines.append(f'    return (x[0], x[1], {thetas})')
+    else:
+        lines.append(f'    return (x[1], x[0], {thetas})')
+    return compile_source('\n'.join(lines) + '\n', 'psi')
+
+
+class _MathArrays:
+    """numpy functions under the names the generated ψ uses."""
+
+    pi = math.pi
+    arctan = staticmethod(np.arctan)
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+
+
+class _MathScalars:
+    """math functions under the names the generated ψ uses."""
+
+    pi = math.pi
+    arctan = staticmethod(math.atan)
+    sin = staticmethod(math.sin)
+    cos = staticmethod(math.cos)
+
+
+class Chart:
+    """A Kumpera–Ruiz chart: a pattern and the sheet of every angle that contains a base point.
+
+    Parameters
+    ----------
+    base : array_like, shape (n + 3,)
+        Base point p (m, rad). It fixes the sheets and, unless ``pattern`` is given,
+        the pattern by the paper's rule (:meth:`Pattern.at`).
+    pattern : Pattern or str, optional
+        An explicit pattern, e.g. ``'tan,R,S'``.
+
+    Raises
+    ------
+    ConfigurationError
+        ``base`` is malformed.
+    PatternError
+        ``pattern`` does not match n.
+    ChartDomainError
+        ``base`` lies on the boundary of its own chart (margin 0 at some joint).
+
+    Notes
+    -----
+    All methods accept one configuration, shape (n + 3,), or a batch, shape (m, n + 3)
+    (any leading shape), and return matching shapes.
+    """
+
+    def __init__(self, base: Sequence[float], pattern: Pattern | str | None = None) -> None:
+        p = validate_configuration(base, name='chart base point')
+        n = p.size - 3
+        if pattern is None:
+            pattern = Pattern.at(p)
+        elif isinstance(pattern, str):
+            pattern = Pattern.parse(pattern, trailers=n)
+        if not isinstance(pattern, Pattern):
+            raise PatternError(f'pattern must be a Pattern or a string, got {pattern!r}')
+        if pattern.trailers != n:
+            raise PatternError(f'pattern {pattern} has {pattern.trailers} joints but the base '
+                               f'point has {n} trailers')
+        self.pattern = pattern
+        self.trailers = n
+        self.dimension = n + 3
+        self.base = p.copy()
+        self.base.setflags(write=False)
+        self.functions = chart_functions(pattern)
+        # Sheet index of every angle, read off the base point.
+        self.sheets = tuple(int(v) for v in self._sheet_indices(p))
+        self._parity = np.array([(-1.0) ** m for m in self.sheets])
+        margins = self.margins(p)
+        worst = int(np.argmin(margins))
+        if not margins[worst] > 0.0:
+            raise ChartDomainError(
+                f'base point lies on the boundary of its own chart {pattern} at '
+                f'{_joint_name(worst)} (margin {margins[worst]:.3g})', joint=worst)
+
+    def __repr__(self) -> str:
+        return f'Chart(pattern={str(self.pattern)!r}, base={self.base.tolist()!r})'
+
+    # -- evaluation helpers --------------------------------------------------------------
+    def _check(self, zeta: Sequence[float] | np.ndarray, name: str = 'configuration'
+               ) -> np.ndarray:
+        z = np.asarray(zeta, dtype=float)
+        if z.ndim == 0 or z.shape[-1] != self.dimension:
+            raise ConfigurationError(
+                f'{name} must have {self.dimension} entries (x, y, theta_0..theta_'
+                f'{self.trailers}) for {self.trailers} trailers, got shape {z.shape}')
+        if not np.all(np.isfinite(z)):
+            raise ConfigurationError(f'{name} has non-finite entries')
+        return z
+
+    def _atoms(self, z: np.ndarray) -> list:
+        theta = z[..., 2:]
+        if z.ndim == 1:
+            th = [float(v) for v in theta]
+            hitch = [th[i] - th[i - 1] for i in range(1, len(th))]
+            return ([math.sin(th[0]), math.cos(th[0])] + [math.sin(h) for h in hitch]
+                    + [math.cos(h) for h in hitch])
+        hitch = np.diff(theta, axis=-1)
+        return ([np.sin(theta[..., 0]), np.cos(theta[..., 0])]
+                + [np.sin(hitch[..., k]) for k in range(self.trailers)]
+                + [np.cos(hitch[..., k]) for k in range(self.trailers)])
+
+    def _evaluate(self, z: np.ndarray) -> tuple:
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+            try:
+                return self.functions.core(self._atoms(z))
+            except ZeroDivisionError:
+                return self._evaluate(z[None, :])
+
+    def _sheet_indices(self, p: np.ndarray) -> list[int]:
+        """Sheet index of θ0 and of every joint at the base point p."""
+        theta = p[2:]
+        if self.pattern.branch == 'tan':
+            sheets = [math.floor(theta[0] / math.pi + 0.5)]
+        else:
+            sheets = [math.floor(theta[0] / math.pi)]
+        values = self._evaluate(p)
+        n = self.trailers
+        levels = values[n + 1:]
+        for i in range(1, n + 1):
+            hitch = theta[i] - theta[i - 1]
+            if self.pattern.singular[i - 1]:
+                nu, eta = float(levels[3 * (i - 1)]), float(levels[3 * (i - 1) + 1])
+                omega = hitch + math.atan(eta / nu) if nu != 0.0 and math.isfinite(nu) \
+                    else hitch
+                sheets.append(math.floor(omega / math.pi))
+            else:
+                sheets.append(math.floor(hitch / math.pi + 0.5))
+        return sheets
+
+    def _margins_from(self, z: np.ndarray, atoms: list, values: tuple) -> np.ndarray:
+        n = self.trailers
+        levels = values[n + 1:]
+        raw = [atoms[1] if self.pattern.branch == 'tan' else atoms[0]]
+        for i in range(1, n + 1):
+            if self.pattern.singular[i - 1]:
+                nu, eta = levels[3 * (i - 1)], levels[3 * (i - 1) + 1]
+                den = levels[3 * i + 2]  # μ_i = s_i ν_{i−1} + c_i η_{i−1}
+                with np.errstate(divide='ignore', invalid='ignore'):
+                    raw.append(den * np.sign(nu) / np.sqrt(nu * nu + eta * eta))
+            else:
+                raw.append(atoms[2 + n + i - 1])
+        margins = np.stack(np.broadcast_arrays(*[np.asarray(r, dtype=float) for r in raw]),
+                           axis=-1) * self._parity
+        # A margin that cannot be computed (a lower joint already outside) counts as −1.
+        return np.where(np.isfinite(margins), margins, -1.0)
+
+    # -- public API -----------------------------------------------------------------------
+    def margins(self, zeta: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Signed margin of every joint to the boundary of this chart.
+
+        Parameters
+        ----------
+        zeta : array_like, shape (..., n + 3)
+
+        Returns
+        -------
+        numpy.ndarray, shape (..., n + 1)
+            Entry 0 for the base (θ0), entry i for joint i; in [−1, 1], positive exactly
+            inside the chart's sheet.
+        """
+        z = self._check(zeta)
+        return self._margins_from(z, self._atoms(z), self._evaluate(z))
+
+    def min_margin(self, zeta: Sequence[float] | np.ndarray) -> JointMargin:
+        """Smallest margin over all joints (and all configurations of a batch)."""
+        m = self.margins(zeta).reshape(-1, self.trailers + 1)
+        flat = int(np.argmin(m))
+        return JointMargin(flat % (self.trailers + 1), float(m.reshape(-1)[flat]))
+
+    def contains(self, zeta: Sequence[float] | np.ndarray) -> np.ndarray | bool:
+        """Whether each configuration lies inside the chart (every margin positive)."""
+        inside = np.all(self.margins(zeta) > 0.0, axis=-1)
+        return bool(inside) if np.ndim(inside) == 0 else inside
+
+    def _require_inside(self, z: np.ndarray, atoms: list, values: tuple) -> None:
+        margins = self._margins_from(z, atoms, values)
+        bad = ~(margins > 0.0)
+        if np.any(bad):
+            flat = bad.reshape(-1, self.trailers + 1)
+            row = int(np.argmax(flat.any(axis=1)))
+            joint = int(np.argmax(flat[row]))
+            where = '' if z.ndim == 1 else f' (configuration {row} of the batch)'
+            value = margins.reshape(-1, self.trailers + 1)[row, joint]
+            raise ChartDomainError(
+                f'configuration is outside chart {self.pattern} at {_joint_name(joint)}'
+                f'{where}: margin {value:.3g}', joint=joint)
+
+    def phi(self, zeta: Sequence[float] | np.ndarray, check: bool = True) -> np.ndarray:
+        """KR coordinates x = φ(ζ).
+
+        Parameters
+        ----------
+        zeta : array_like, shape (..., n + 3)
+        check : bool
+            Raise :class:`ChartDomainError` (naming the joint) outside the chart.
+
+        Returns
+        -------
+        numpy.ndarray, shape (..., n + 3)
+        """
+        z = self._check(zeta)
+        atoms = self._atoms(z)
+        values = self._evaluate(z)
+        if check:
+            self._require_inside(z, atoms, values)
+        return self._stack_x(z, values)
+
+    def _stack_x(self, z: np.ndarray, values: tuple) -> np.ndarray:
+        n = self.trailers
+        first, second = (z[..., 0], z[..., 1]) if self.pattern.branch == 'tan' else \
+            (z[..., 1], z[..., 0])
+        if z.ndim == 1:
+            return np.array([first, second] + [float(v) for v in values[:n + 1]])
+        parts = [first, second] + [np.broadcast_to(v, z.shape[:-1]) for v in values[:n + 1]]
+        return np.stack(parts, axis=-1)
+
+    def feedback(self, zeta: Sequence[float] | np.ndarray, check: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The feedback (ν_n, η_n, μ_n) with u1 = ν v1 + η v2, u2 = μ v2.
+
+        Returns
+        -------
+        nu, eta, mu : numpy.ndarray, shape (...)
+        """
+        z = self._check(zeta)
+        values = self._evaluate(z)
+        if check:
+            self._require_inside(z, self._atoms(z), values)
+        nu, eta, mu = values[-3:]
+        shape = z.shape[:-1]
+        return (np.broadcast_to(nu, shape) * 1.0, np.broadcast_to(eta, shape) * 1.0,
+                np.broadcast_to(mu, shape) * 1.0)
+
+    def phi_and_feedback(self, zeta: Sequence[float] | np.ndarray, check: bool = True
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """φ(ζ) and (ν, η, μ) from one evaluation (the fast path of the planner)."""
+        z = self._check(zeta)
+        values = self._evaluate(z)
+        if check:
+            self._require_inside(z, self._atoms(z), values)
+        shape = z.shape[:-1]
+        nu, eta, mu = (np.broadcast_to(v, shape) * 1.0 for v in values[-3:])
+        return self._stack_x(z, values), nu, eta, mu
+
+    def inverse_feedback(self, zeta: Sequence[float] | np.ndarray, check: bool = True
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ν̂, η̂, μ̂) = (1/ν, −η/(μν), 1/μ) (inverse-feedback-transformation)."""
+        nu, eta, mu = self.feedback(zeta, check)
+        return 1.0 / nu, -eta / (mu * nu), 1.0 / mu
+
+    def commands(self, zeta: Sequence[float] | np.ndarray, u1: float | np.ndarray,
+                 u2: float | np.ndarray, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Car commands v1 = ν̂ u1 + η̂ u2, v2 = μ̂ u2 for KR controls (u1, u2)."""
+        nu, eta, mu = self.feedback(zeta, check)
+        v2 = np.asarray(u2) / mu
+        v1 = (np.asarray(u1) - eta * v2) / nu
+        return v1, v2
+
+    def psi(self, x: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Inverse chart ζ = ψ(x) on this chart's sheets (closed form).
+
+        Parameters
+        ----------
+        x : array_like, shape (..., n + 3)
+            Any KR point: ψ is defined on all of ℝ^{n+3}.
+
+        Returns
+        -------
+        numpy.ndarray, shape (..., n + 3)
+            The unique preimage in the chart; angles on the base point's sheets.
+        """
+        xs = self._check(x, name='KR coordinates')
+        if xs.ndim == 1:
+            try:
+                out = self.functions.psi_raw([float(v) for v in xs], self.sheets, _MathScalars)
+                return np.array(out, dtype=float)
+            except ZeroDivisionError:
+                xs = xs[None, :]
+                return self._psi_array(xs)[0]
+        return self._psi_array(xs)
+
+    def _psi_array(self, xs: np.ndarray) -> np.ndarray:
+        cols = [xs[..., k] for k in range(self.dimension)]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            out = self.functions.psi_raw(cols, self.sheets, _MathArrays)
+        return np.stack(np.broadcast_arrays(*out), axis=-1)
+
+    def jacobian(self, zeta: Sequence[float] | np.ndarray, check: bool = True) -> np.ndarray:
+        """Exact Jacobian Dφ(ζ), shape (..., n + 3, n + 3) (row: x_k, column: ζ_j)."""
+        z = self._check(zeta)
+        if check:
+            self._require_inside(z, self._atoms(z), self._evaluate(z))
+        n = self.trailers
+        derivs = self._theta_derivatives(z)
+        jac = np.zeros(z.shape[:-1] + (n + 3, n + 3))
+        if self.pattern.branch == 'tan':
+            jac[..., 0, 0] = jac[..., 1, 1] = 1.0
+        else:
+            jac[..., 0, 1] = jac[..., 1, 0] = 1.0
+        jac[..., 2:, 2:] = derivs[..., :n + 1, :]
+        return jac
+
+    def feedback_gradient(self, zeta: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Exact ∂(ν, η, μ)/∂ζ, shape (..., 3, n + 3) (zero in the ξ columns)."""
+        z = self._check(zeta)
+        n = self.trailers
+        derivs = self._theta_derivatives(z)
+        grad = np.zeros(z.shape[:-1] + (3, n + 3))
+        grad[..., :, 2:] = derivs[..., n + 1:, :]
+        return grad
+
+    def _theta_derivatives(self, z: np.ndarray) -> np.ndarray:
+        n = self.trailers
+        function = self.functions.theta_derivatives()
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+            flat = function(*self._atoms(z))  # type: ignore[operator]
+        arr = np.stack(np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in flat]),
+                       axis=-1) if z.ndim > 1 else np.array(flat, dtype=float)
+        return arr.reshape(z.shape[:-1] + (n + 4, n + 1))
+
+
+def _joint_name(joint: int) -> str:
+    if joint == 0:
+        return 'joint 0 (theta_0 at the pole of the base branch)'
+    return f'joint {joint} (theta_{joint} - theta_{joint - 1})'
+
+
+def universal_configuration(singular: Sequence[bool], y: Sequence[float]) -> np.ndarray:
+    """A trailer configuration p with φ(p) = y for a KR point y (universality theorem, §3).
+
+    Follows the proof of (ieee-thm-trailer-universal) with NOTES.md item 2: the axle at
+    (y1, y2), θ0 = arctan y3; at a singular coordinate θ_i = θ_{i−1} + π/2, at a regular
+    one θ_i = θ_{i−1} + arctan((μ_{i−1} y_{i+3} − η_{i−1}) / ν_{i−1}).
+
+    Parameters
+    ----------
+    singular : sequence of bool, length n
+        Which coordinates y_4..y_{n+3} are singular (KR prolongation S).
+    y : array_like, shape (n + 3,)
+        KR point; singular coordinates must be 0 (the KR theorem's normalisation).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n + 3,)
+        p, whose paper pattern :meth:`Pattern.at` is ('tan', singular).
+    """
+    flags = tuple(bool(s) for s in singular)
+    point = validate_configuration(y, trailers=len(flags), name='KR point')
+    for i, flag in enumerate(flags):
+        if flag and point[i + 3] != 0.0:
+            raise ConfigurationError(
+                f'KR coordinate y_{i + 4} is singular and must be 0, got {point[i + 3]!r}')
+    functions = chart_functions(Pattern('tan', flags))
+    n = len(flags)
+    theta = [math.atan(point[2])]
+    for i in range(1, n + 1):
+        # Evaluate the level i−1 feedback at the angles known so far (later ones are
+        # irrelevant to it: fill them with zeros).
+        partial = np.array([point[0], point[1]] + theta + [theta[-1]] * (n + 1 - len(theta)))
+        z = partial
+        th = z[2:]
+        hitch = [th[k] - th[k - 1] for k in range(1, n + 1)]
+        atoms = ([math.sin(th[0]), math.cos(th[0])] + [math.sin(h) for h in hitch]
+                 + [math.cos(h) for h in hitch])
+        values = functions.core(atoms)
+        nu, eta, mu = (float(v) for v in values[n + 1 + 3 * (i - 1): n + 1 + 3 * i])
+        if flags[i - 1]:
+            theta.append(theta[-1] + math.pi / 2)
+        else:
+            theta.append(theta[-1] + math.atan((mu * point[i + 2] - eta) / nu))
+    return np.array([point[0], point[1]] + theta)

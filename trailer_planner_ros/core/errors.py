@@ -1,0 +1,53 @@
+"""Exception classes of the planning core.
+
+Every error raised on purpose by the core subclasses :class:`TrailerPlannerError`,
+which itself subclasses :class:`ValueError`, so that callers (the ROS nodes, the CLI)
+can catch the whole family in one clause and report ``str(error)`` verbatim.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    'TrailerPlannerError',
+    'ConfigurationError',
+    'PatternError',
+    'ChartDomainError',
+    'UnreachableError',
+    'PlanningError',
+]
+
+
+class TrailerPlannerError(ValueError):
+    """Base class of every error the planning core raises deliberately."""
+
+
+class ConfigurationError(TrailerPlannerError):
+    """A configuration, control or parameter has the wrong shape or a non-finite value."""
+
+
+class PatternError(TrailerPlannerError):
+    """A chart pattern (branch and regular/singular joints) is malformed."""
+
+
+class ChartDomainError(TrailerPlannerError):
+    """A configuration lies outside the domain (or the sheet) of a chart.
+
+    Attributes
+    ----------
+    joint : int or None
+        The joint whose formula breaks down: 0 for the base (theta_0 at the pole of
+        the tan or cot branch), ``i`` (1..n) for the joint between body ``i - 1``
+        and body ``i``; ``None`` when not attributable to one joint.
+    """
+
+    def __init__(self, message: str, joint: int | None = None) -> None:
+        super().__init__(message)
+        self.joint = joint
+
+
+class UnreachableError(TrailerPlannerError):
+    """No plan within the planner's limits reaches the goal; the message says why."""
+
+
+class PlanningError(TrailerPlannerError):
+    """Planning failed for an internal numerical reason (reported, never hidden)."""

@@ -1,0 +1,178 @@
+"""Chart patterns: which formula of the paper's construction is used at each joint.
+
+A chart of the n-trailer (paper §3) is fixed by two discrete choices made at its base
+point p:
+
+* the *branch* of the first angle coordinate: ``'tan'`` (x3 = tan θ0, x1 = ξ1,
+  x2 = ξ2) when θ0^p ≠ ±π/2 mod 2π, ``'cot'`` (x3 = cot θ0, x1 = ξ2, x2 = ξ1)
+  otherwise (NOTES.md item 1 fixes the order of x1, x2);
+* for each joint i = 1..n, between body i − 1 and body i, the *regular* formula
+  (ieee-regular-trailer-transformation) when θ_i^p − θ_{i−1}^p ≠ ±π/2 mod 2π, or the
+  *singular* formula (ieee-singular-trailer-transformation) when it equals ±π/2.
+
+The same tuple of joint kinds is the prolongation sequence of the matching
+Kumpera–Ruiz normal form κ^{n+3} = σ_n ∘ … ∘ σ_1(κ³) (§1): a regular joint gives
+R_0, a singular one gives S.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Sequence
+
+import numpy as np
+
+from .errors import ConfigurationError, PatternError
+
+__all__ = ['Pattern', 'SINGULAR_TOLERANCE', 'validate_configuration']
+
+#: Default tolerance (rad) within which a hitch angle counts as exactly ±π/2 when a
+#: pattern is read off a configuration.
+SINGULAR_TOLERANCE = 1e-9
+
+_BRANCHES = ('tan', 'cot')
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """Branch of θ0 and kind of each joint of a chart.
+
+    Parameters
+    ----------
+    branch : {'tan', 'cot'}
+        Branch of x3: tan θ0 or cot θ0.
+    singular : tuple of bool, length n
+        ``singular[i - 1]`` is True when joint i uses the singular formula.
+    """
+
+    branch: str
+    singular: tuple[bool, ...]
+
+    def __post_init__(self) -> None:
+        if self.branch not in _BRANCHES:
+            raise PatternError(
+                f"pattern branch must be 'tan' or 'cot', got {self.branch!r}")
+        if not isinstance(self.singular, tuple):
+            raise PatternError(
+                f'pattern singular flags must be a tuple, got {type(self.singular).__name__}')
+        for i, flag in enumerate(self.singular):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise PatternError(
+                    f'pattern joint {i + 1} flag must be a bool, got {flag!r}')
+        object.__setattr__(self, 'singular', tuple(bool(f) for f in self.singular))
+
+    @property
+    def trailers(self) -> int:
+        """Number of trailers n (the number of joints)."""
+        return len(self.singular)
+
+    @property
+    def dimension(self) -> int:
+        """Dimension n + 3 of the configuration and of the KR coordinates."""
+        return len(self.singular) + 3
+
+    @property
+    def prolongations(self) -> str:
+        """The KR prolongation sequence σ_1 … σ_n as a string of 'R' and 'S'."""
+        return ''.join('S' if s else 'R' for s in self.singular)
+
+    def __str__(self) -> str:
+        return ','.join([self.branch] + ['S' if s else 'R' for s in self.singular])
+
+    @classmethod
+    def parse(cls, text: str, trailers: int | None = None) -> 'Pattern':
+        """Parse ``'tan,R,S'`` (branch, then one letter per joint).
+
+        Raises
+        ------
+        PatternError
+            On an unknown branch or joint letter, or a length different from
+            ``trailers`` when given.
+        """
+        parts = [p.strip() for p in str(text).split(',')] if str(text).strip() else []
+        if not parts:
+            raise PatternError('pattern text is empty; expected e.g. "tan,R,S"')
+        branch, letters = parts[0], parts[1:]
+        flags = []
+        for i, letter in enumerate(letters):
+            if letter not in ('R', 'S'):
+                raise PatternError(
+                    f"pattern joint {i + 1} must be 'R' or 'S', got {letter!r}")
+            flags.append(letter == 'S')
+        pattern = cls(branch, tuple(flags))
+        if trailers is not None and pattern.trailers != trailers:
+            raise PatternError(
+                f'pattern {text!r} has {pattern.trailers} joints, expected {trailers}')
+        return pattern
+
+    @classmethod
+    def at(cls, zeta: Sequence[float], tolerance: float = SINGULAR_TOLERANCE) -> 'Pattern':
+        """Read the paper's pattern off a base point p.
+
+        The tan branch unless θ0^p = ±π/2 mod 2π; a joint is singular exactly when
+        θ_i^p − θ_{i−1}^p = ±π/2 mod 2π (within ``tolerance`` rad).
+
+        Parameters
+        ----------
+        zeta : array_like, shape (n + 3,)
+            Base point (ξ1, ξ2, θ0, …, θn).
+        tolerance : float
+            Angle tolerance in rad.
+        """
+        z = validate_configuration(zeta)
+        theta = z[2:]
+        branch = 'cot' if _at_quarter_turn(theta[0], tolerance) else 'tan'
+        flags = tuple(_at_quarter_turn(theta[i] - theta[i - 1], tolerance)
+                      for i in range(1, theta.size))
+        return cls(branch, flags)
+
+
+def _at_quarter_turn(angle: float, tolerance: float) -> bool:
+    """Return True when ``angle`` is ±π/2 mod 2π within ``tolerance``."""
+    reduced = math.remainder(float(angle) - math.pi / 2, math.pi)
+    return abs(reduced) <= tolerance
+
+
+def validate_configuration(zeta: Sequence[float], trailers: int | None = None,
+                           name: str = 'configuration') -> np.ndarray:
+    """Check and convert one configuration ζ = (ξ1, ξ2, θ0, …, θn).
+
+    Parameters
+    ----------
+    zeta : array_like, shape (n + 3,)
+        Positions in m, angles in rad.
+    trailers : int, optional
+        Expected n; the length must then be n + 3.
+    name : str
+        Name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n + 3,), float64
+
+    Raises
+    ------
+    ConfigurationError
+        Not one-dimensional, shorter than 3, of the wrong length, or not finite.
+    """
+    try:
+        z = np.asarray(zeta, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f'{name} must be a sequence of numbers: {exc}') from None
+    if z.ndim != 1:
+        raise ConfigurationError(f'{name} must be one-dimensional, got shape {z.shape}')
+    if trailers is not None:
+        if trailers < 0:
+            raise ConfigurationError(f'number of trailers must be >= 0, got {trailers}')
+        if z.size != trailers + 3:
+            raise ConfigurationError(
+                f'{name} must have {trailers + 3} entries (x, y, theta_0..theta_{trailers})'
+                f' for {trailers} trailers, got {z.size}')
+    elif z.size < 3:
+        raise ConfigurationError(
+            f'{name} must have at least 3 entries (x, y, theta_0), got {z.size}')
+    if not np.all(np.isfinite(z)):
+        bad = [i for i in range(z.size) if not math.isfinite(z[i])]
+        raise ConfigurationError(f'{name} has non-finite entries at indices {bad}')
+    return z
