@@ -53,6 +53,7 @@ import numpy as np
 
 from .errors import ChartDomainError, ConfigurationError, PatternError
 from .expr import Derivation, Graph, compile_graph, compile_source, emit_assignments, reachable
+from .kumpera_ruiz import kr_fields
 from .pattern import Pattern, validate_configuration
 
 __all__ = ['Chart', 'ChartFunctions', 'chart_functions', 'universal_configuration',
@@ -567,6 +568,14 @@ class Chart:
             out = self.functions.psi_raw(cols, self.sheets, _MathArrays)
         return np.stack(np.broadcast_arrays(*out), axis=-1)
 
+    def kappa(self, x: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The matching Kumpera–Ruiz normal form (κ1, κ2) at KR points x, shape (..., n + 3).
+
+        Its prolongation sequence is the pattern's joints: R_0 at a regular joint, S at a
+        singular one (ieee-regular-prolongation, ieee-singular-prolongation).
+        """
+        return kr_fields(self.pattern.singular, self._check(x, name='KR coordinates'))
+
     def jacobian(self, zeta: Sequence[float] | np.ndarray, check: bool = True) -> np.ndarray:
         """Exact Jacobian Dφ(ζ), shape (..., n + 3, n + 3) (row: x_k, column: ζ_j)."""
         z = self._check(zeta)
@@ -636,16 +645,16 @@ def universal_configuration(singular: Sequence[bool], y: Sequence[float]) -> np.
     n = len(flags)
     theta = [math.atan(point[2])]
     for i in range(1, n + 1):
-        # Evaluate the level i−1 feedback at the angles known so far (later ones are
-        # irrelevant to it: fill them with zeros).
-        partial = np.array([point[0], point[1]] + theta + [theta[-1]] * (n + 1 - len(theta)))
-        z = partial
-        th = z[2:]
-        hitch = [th[k] - th[k - 1] for k in range(1, n + 1)]
-        atoms = ([math.sin(th[0]), math.cos(th[0])] + [math.sin(h) for h in hitch]
-                 + [math.cos(h) for h in hitch])
-        values = functions.core(atoms)
-        nu, eta, mu = (float(v) for v in values[n + 1 + 3 * (i - 1): n + 1 + 3 * i])
+        # Evaluate the level i−1 feedback at the angles known so far; later angles do
+        # not enter it (they are set to 0.5 rad hitches, any value would do).
+        th = np.array(theta + [theta[-1] + 0.5 * k for k in range(1, n + 2 - len(theta))])
+        hitch = np.diff(th)
+        atoms = ([np.sin(th[:1]), np.cos(th[:1])] + [np.sin(hitch[k:k + 1]) for k in range(n)]
+                 + [np.cos(hitch[k:k + 1]) for k in range(n)])
+        with np.errstate(divide='ignore', invalid='ignore'):
+            values = functions.core(atoms)
+        nu, eta, mu = (float(np.asarray(v).reshape(-1)[0])
+                       for v in values[n + 1 + 3 * (i - 1): n + 1 + 3 * i])
         if flags[i - 1]:
             theta.append(theta[-1] + math.pi / 2)
         else:
