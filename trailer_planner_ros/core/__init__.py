@@ -8,6 +8,9 @@ from .errors import (ChartDomainError, ConfigurationError, PatternError, Plannin
                      TrailerPlannerError, UnreachableError)
 from .model import Trajectory, simulate, simulate_commands, vector_fields, velocity
 from .pattern import Pattern, SINGULAR_TOLERANCE, validate_configuration
+from .plan import Crossing, Plan, Samples
+from .planner import GOAL_TOLERANCE, MODES, plan, select_chart
+from .segment import Segment
 
 __all__ = [
     'Chart', 'ChartFunctions', 'JointMargin', 'chart_functions', 'universal_configuration',
@@ -15,4 +18,5 @@ __all__ = [
     'TrailerPlannerError', 'UnreachableError',
     'Trajectory', 'simulate', 'simulate_commands', 'vector_fields', 'velocity',
     'Pattern', 'SINGULAR_TOLERANCE', 'validate_configuration',
+    'Crossing', 'Plan', 'Samples', 'GOAL_TOLERANCE', 'MODES', 'plan', 'select_chart', 'Segment',
 ]

@@ -387,7 +387,9 @@ class Chart:
             try:
                 return self.functions.core(self._atoms(z))
             except ZeroDivisionError:
-                return self._evaluate(z[None, :])
+                # A pole at this point: evaluate as an array (inf/nan) and unwrap.
+                return tuple(float(np.asarray(v).reshape(-1)[0])
+                             for v in self._evaluate(z[None, :]))
 
     def _sheet_indices(self, p: np.ndarray) -> list[int]:
         """Sheet index of θ0 and of every joint at the base point p."""
@@ -593,12 +595,26 @@ class Chart:
 
     def feedback_gradient(self, zeta: Sequence[float] | np.ndarray) -> np.ndarray:
         """Exact ∂(ν, η, μ)/∂ζ, shape (..., 3, n + 3) (zero in the ξ columns)."""
+        return self.jacobian_and_feedback_gradient(zeta)[1]
+
+    def jacobian_and_feedback_gradient(self, zeta: Sequence[float] | np.ndarray
+                                       ) -> tuple[np.ndarray, np.ndarray]:
+        """Dφ(ζ), shape (..., n + 3, n + 3), and ∂(ν, η, μ)/∂ζ, shape (..., 3, n + 3).
+
+        One evaluation of the compiled derivatives; no domain check.
+        """
         z = self._check(zeta)
         n = self.trailers
         derivs = self._theta_derivatives(z)
+        jac = np.zeros(z.shape[:-1] + (n + 3, n + 3))
+        if self.pattern.branch == 'tan':
+            jac[..., 0, 0] = jac[..., 1, 1] = 1.0
+        else:
+            jac[..., 0, 1] = jac[..., 1, 0] = 1.0
+        jac[..., 2:, 2:] = derivs[..., :n + 1, :]
         grad = np.zeros(z.shape[:-1] + (3, n + 3))
         grad[..., :, 2:] = derivs[..., n + 1:, :]
-        return grad
+        return jac, grad
 
     def _theta_derivatives(self, z: np.ndarray) -> np.ndarray:
         n = self.trailers

@@ -1,0 +1,227 @@
+"""The result of planning: a frozen, self-describing sequence of polynomial segments."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigurationError
+from .segment import Segment
+
+__all__ = ['Plan', 'Crossing', 'Samples']
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """A crossing of the singular locus θ_i − θ_{i−1} = ±π/2.
+
+    Attributes
+    ----------
+    joint : int
+        i, 1..n.
+    t : float
+        Time in s.
+    """
+
+    joint: int
+    t: float
+
+
+@dataclass(frozen=True, eq=False)
+class Samples:
+    """A plan sampled at a fixed rate.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (m,)
+        Times in s, from 0 to the duration inclusive.
+    configuration : numpy.ndarray, shape (m, n + 3)
+    v1, v2 : numpy.ndarray, shape (m,)
+        Open-loop yaw rate (rad/s) and speed (m/s).
+    """
+
+    t: np.ndarray
+    configuration: np.ndarray
+    v1: np.ndarray
+    v2: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """An exact plan from ``start`` to ``goal``.
+
+    Attributes
+    ----------
+    trailers : int
+        n.
+    mode : str
+        ``'gentle'`` or ``'minimal'``.
+    hitch_length : float
+        L in m.
+    start, goal : numpy.ndarray, shape (n + 3,)
+        As requested (m, rad).
+    segments : tuple of Segment
+        In time order; ``segments[k].t_end == segments[k + 1].t_start``.
+    singular_crossings : tuple of Crossing
+        Every crossing of θ_i − θ_{i−1} = ±π/2 strictly inside a segment.
+    effort : float
+        ∫_0^T (v1² + v2²) dt of the open-loop commands (rad²/s + m²/s).
+    min_chart_margin : float
+        Smallest chart margin along the plan (see :mod:`.chart`).
+    predicted_final_error : float
+        max-norm distance (m and rad, angles mod 2π) of the planned end
+        configuration from the goal.
+    planning_time : float
+        Wall time spent in :func:`plan`, s.
+    reason : str
+        How the plan was composed (number of segments and why).
+    """
+
+    trailers: int
+    mode: str
+    hitch_length: float
+    start: np.ndarray
+    goal: np.ndarray
+    segments: tuple[Segment, ...]
+    singular_crossings: tuple[Crossing, ...]
+    effort: float
+    min_chart_margin: float
+    predicted_final_error: float
+    planning_time: float
+    reason: str
+
+    @property
+    def duration(self) -> float:
+        """Total duration T in s."""
+        return self.segments[-1].t_end
+
+    def _times(self, t: Any) -> np.ndarray:
+        times = np.asarray(t, dtype=float)
+        if not np.all(np.isfinite(times)):
+            raise ConfigurationError('plan evaluation times must be finite')
+        return np.clip(times, 0.0, self.duration)
+
+    def _segment_index(self, times: np.ndarray) -> np.ndarray:
+        ends = np.array([seg.t_end for seg in self.segments[:-1]])
+        return np.searchsorted(ends, times, side='right')
+
+    def segment_at(self, t: float) -> Segment:
+        """The segment that is active at time t (s)."""
+        return self.segments[int(self._segment_index(self._times(t)))]
+
+    def _gather(self, t: Any, method: str, width: int | None) -> Any:
+        times = self._times(t)
+        flat = np.atleast_1d(times).reshape(-1)
+        index = self._segment_index(flat)
+        results = None
+        for k, segment in enumerate(self.segments):
+            mask = index == k
+            if not np.any(mask):
+                continue
+            value = getattr(segment, method)(flat[mask])
+            if results is None:
+                if isinstance(value, tuple):
+                    results = tuple(np.zeros(flat.shape) for _ in value)
+                else:
+                    results = np.zeros(flat.shape + (width,))
+            if isinstance(value, tuple):
+                for out, part in zip(results, value):
+                    out[mask] = part
+            else:
+                results[mask] = value
+        shape = np.shape(times)
+        if isinstance(results, tuple):
+            return tuple(r.reshape(shape) for r in results)
+        return results.reshape(shape + (width,))
+
+    def configuration(self, t: Any) -> np.ndarray:
+        """Planned configuration ζ(t) = ψ(x(t)), shape t.shape + (n + 3,) (t in s, clipped)."""
+        return self._gather(t, 'configuration', self.trailers + 3)
+
+    def kr_state(self, t: Any) -> np.ndarray:
+        """KR coordinates x(t) of the active segment's chart, shape t.shape + (n + 3,)."""
+        return self._gather(t, 'kr_state', self.trailers + 3)
+
+    def commands(self, t: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Open-loop car commands (v1 rad/s, v2 m/s) from the inverse feedback."""
+        return self._gather(t, 'commands', None)
+
+    def feedback_commands(self, t: float, zeta: Any) -> tuple[float, float]:
+        """Closed-loop commands at a measured configuration (paper §5, step iv).
+
+        Parameters
+        ----------
+        t : float
+            Plan time in s (clipped to [0, T]); past T the commands are zero.
+        zeta : array_like, shape (n + 3,)
+            Measured configuration.
+
+        Raises
+        ------
+        ConfigurationError
+            Malformed ``zeta``.
+        ChartDomainError
+            ``zeta`` is outside the active segment's chart.
+        """
+        z = np.asarray(zeta, dtype=float)
+        if z.shape != (self.trailers + 3,) or not np.all(np.isfinite(z)):
+            raise ConfigurationError(
+                f'measured configuration must be {self.trailers + 3} finite numbers, got '
+                f'shape {z.shape}')
+        if float(t) >= self.duration:
+            return 0.0, 0.0
+        return self.segment_at(float(t)).feedback_commands(float(t), z)
+
+    def sample(self, rate: float) -> Samples:
+        """Sample the plan at ``rate`` Hz, including t = 0 and t = T.
+
+        Raises
+        ------
+        ConfigurationError
+            ``rate`` not positive and finite, or more than 10⁷ samples.
+        """
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+            raise ConfigurationError(f'sample rate must be a positive number of Hz, got {rate!r}')
+        count = int(math.floor(self.duration * rate + 1e-9)) + 1
+        if count > 10_000_000:
+            raise ConfigurationError(f'sampling {self.duration:.3g} s at {rate} Hz would give '
+                                     f'{count} samples (more than 10^7)')
+        t = np.arange(count) / float(rate)
+        if self.duration - t[-1] > 1e-12:
+            t = np.append(t, self.duration)
+        else:
+            t[-1] = self.duration
+        v1, v2 = self.commands(t)
+        return Samples(t, self.configuration(t), v1, v2)
+
+    def to_dict(self) -> dict:
+        """A JSON-able summary (see msg_schemas/ for its schema)."""
+        return {
+            'trailers': self.trailers,
+            'mode': self.mode,
+            'hitch_length': self.hitch_length,
+            'start': [float(v) for v in self.start],
+            'goal': [float(v) for v in self.goal],
+            'duration': float(self.duration),
+            'segments': [{
+                'pattern': seg.pattern,
+                'base': [float(v) for v in seg.to_physical(seg.chart.base)],
+                't_start': float(seg.t_start),
+                't_end': float(seg.t_end),
+                'u1': [float(v) for v in seg.coefficients[0]],
+                'u2': [float(v) for v in seg.coefficients[1]],
+                'basis': 'shifted-chebyshev',
+                'method': seg.method,
+                'reason': seg.reason,
+            } for seg in self.segments],
+            'singular_crossings': [{'joint': c.joint, 't': float(c.t)}
+                                   for c in self.singular_crossings],
+            'effort': float(self.effort),
+            'min_chart_margin': float(self.min_chart_margin),
+            'predicted_final_error': float(self.predicted_final_error),
+            'planning_time_s': float(self.planning_time),
+            'reason': self.reason,
+        }

@@ -1,0 +1,396 @@
+"""Exact motion planning of the n-trailer through the singular locus (paper §4–5, issue 3).
+
+``plan(start, goal)`` returns a :class:`.plan.Plan` whose open-loop commands steer the
+trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
+
+1. **Validate and scale.** Configurations are checked; positions are divided by the
+   hitch length L so that the paper's unit model applies.
+2. **One chart if possible.** A chart is chosen joint by joint (base branch, then R or S
+   at every joint) so that start and goal lie on the same sheets with the largest
+   margin (:func:`select_chart`). Inside one chart ψ is defined on all of ℝ^{n+3}, so
+   every KR path maps back into the chart.
+3. **Polynomial steering in KR coordinates.** ``mode='minimal'``: the paper's controls
+   (u2 = b0, u1 of degree n + 1) by :func:`.solver.solve_minimal` (closed form or
+   Newton); among the solutions whose path keeps a positive margin, the one of least
+   effort is kept (documented rule). ``mode='gentle'`` (default): more coefficients
+   than equations and the least-effort exact solution (:mod:`.gentle`), seeded by the
+   minimal solutions.
+4. **Via points.** When one segment cannot reach the goal (abnormal case b0 = 0,
+   negative discriminant of the quadratic, a failed numerical solve) the segment is
+   split at intermediate KR points of the same chart, tried in a fixed order.
+5. **Chains of charts.** When no chart contains both start and goal (θ0 across ±π/2
+   between the tan and cot branches, a hitch angle past a sheet's boundary, large
+   rotations) the straight line between them in (ξ, θ0, hitch angles) is cut into
+   2, 3, … pieces until every consecutive pair of way points shares a chart.
+6. **Time scaling.** Each segment is planned on s ∈ [0, 1]; it executes on
+   [t_k, t_k + T_k] with commands divided by T_k. T is given (shared between segments
+   in proportion to their need), or the smallest that keeps |v1| ≤ max_yaw_rate and
+   |v2| ≤ max_speed.
+7. **Verification.** The planned end configuration must match the goal to 1e-9 (m,
+   rad) or :class:`.errors.PlanningError` is raised: a plan that misses its goal is never
+   returned.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Sequence
+
+import numpy as np
+
+from .chart import Chart
+from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
+                     UnreachableError)
+from .gentle import gentle_controls
+from .kumpera_ruiz import u2_coordinate
+from .pattern import Pattern, validate_configuration
+from .plan import Crossing, Plan
+from .quadrature import KRTrajectory, kr_trajectory
+from .segment import Segment, unit_effort
+from .solver import solve_minimal
+
+__all__ = ['plan', 'select_chart', 'MODES', 'GOAL_TOLERANCE']
+
+#: Planning modes.
+MODES = ('gentle', 'minimal')
+
+#: Largest accepted distance (m, rad) of the planned end configuration from the goal.
+GOAL_TOLERANCE = 1e-9
+
+#: Smallest chart margin a minimal-mode path may have anywhere.
+_MARGIN_FLOOR = 1e-6
+
+
+class _Piece:
+    """A unit-model segment before time scaling."""
+
+    def __init__(self, chart: Chart, trajectory: KRTrajectory, reason: str,
+                 method: str) -> None:
+        self.chart = chart
+        self.trajectory = trajectory
+        self.reason = reason
+        self.method = method
+
+
+def _positive(value: float | None, name: str, unit: str) -> float | None:
+    if value is None:
+        return None
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f'{name} must be a number in {unit}, got {value!r}') from None
+    if not math.isfinite(number) or number <= 0.0:
+        raise ConfigurationError(f'{name} must be positive and finite ({unit}), got {value!r}')
+    return number
+
+
+def _wrap(angle: np.ndarray | float) -> np.ndarray | float:
+    """Reduce angles to [−π, π)."""
+    return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi
+
+
+def configuration_error(a: np.ndarray, b: np.ndarray) -> float:
+    """Max-norm distance of two configurations: m for positions, rad mod 2π for angles."""
+    return float(max(np.max(np.abs(a[:2] - b[:2])),
+                     np.max(np.abs(_wrap(a[2:] - b[2:])))))
+
+
+# -- step 2: chart selection -----------------------------------------------------------------
+def select_chart(za: np.ndarray, zb: np.ndarray) -> Chart | None:
+    """A chart based at ``za`` that also contains ``zb``, or None.
+
+    The branch of θ0 and then the kind of every joint are chosen in turn; joint i's
+    margin depends only on joints 0..i, so each choice is made on the truncated
+    (i-trailer) system, keeping the option with the larger smaller margin of the two
+    configurations. Unit-model configurations, shape (n + 3,).
+    """
+    n = za.size - 3
+    best_branch, best_score = None, 0.0
+    for branch in ('tan', 'cot'):
+        score = _joint_score(za[:3], zb[:3], Pattern(branch, ()), 0)
+        if score > best_score:
+            best_branch, best_score = branch, score
+    if best_branch is None:
+        return None
+    flags: list[bool] = []
+    for i in range(1, n + 1):
+        choice, choice_score = None, 0.0
+        for flag in (False, True):
+            pattern = Pattern(best_branch, tuple(flags + [flag]))
+            score = _joint_score(za[:i + 3], zb[:i + 3], pattern, i)
+            if score > choice_score:
+                choice, choice_score = flag, score
+        if choice is None:
+            return None
+        flags.append(choice)
+    return Chart(za, Pattern(best_branch, tuple(flags)))
+
+
+def _joint_score(za: np.ndarray, zb: np.ndarray, pattern: Pattern, joint: int) -> float:
+    """min(margin of za, margin of zb) at ``joint`` in the chart of ``pattern`` at za."""
+    try:
+        chart = Chart(za, pattern)
+    except ChartDomainError:
+        return 0.0
+    margins = chart.margins(np.stack([za, zb]))
+    return float(min(margins[0, joint], margins[1, joint]))
+
+
+# -- step 3: one segment ---------------------------------------------------------------------
+def _trajectory_quality(chart: Chart, trajectory: KRTrajectory) -> tuple[float, float]:
+    """(unit effort, smallest margin on a grid) of a candidate trajectory."""
+    effort = unit_effort(chart, trajectory)
+    zeta = chart.psi(trajectory(np.linspace(0.0, 1.0, 129)))
+    margin = float(np.min(chart.margins(zeta)))
+    return effort, margin
+
+
+def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
+                    hitch_length: float, deadline: float) -> tuple[KRTrajectory, str]:
+    """Controls of one segment from p to q in ``chart``; raises UnreachableError."""
+    flags = chart.pattern.singular
+    n = len(flags)
+    try:
+        solutions = solve_minimal(flags, p, q, time_limit=max(1e-3, min(
+            0.5, deadline - time.perf_counter())))
+        minimal_error = None
+    except UnreachableError as exc:
+        solutions, minimal_error = [], exc
+    candidates = []
+    for solution in solutions:
+        trajectory = kr_trajectory(flags, p, solution.controls)
+        effort, margin = _trajectory_quality(chart, trajectory)
+        if np.isfinite(effort) and margin >= _MARGIN_FLOOR:
+            candidates.append((effort, trajectory, solution.method))
+    if mode == 'minimal':
+        if minimal_error is not None:
+            raise minimal_error
+        if not candidates:
+            raise UnreachableError(
+                f'every minimal solution in chart {chart.pattern} grazes the chart boundary '
+                f'(margin < {_MARGIN_FLOOR:g})')
+        effort, trajectory, method = min(candidates, key=lambda item: item[0])
+        return trajectory, method
+    result = gentle_controls(chart, p, q, [t.controls for _, t, _ in candidates],
+                             hitch_length=hitch_length, deadline=deadline)
+    if result is None:
+        reason = str(minimal_error) if minimal_error else 'no exact seed converged'
+        raise UnreachableError(f'gentle plan in chart {chart.pattern} failed: {reason}')
+    return kr_trajectory(flags, p, result.controls), 'gentle'
+
+
+def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
+    """Intermediate KR points tried in order: shifts of the u2-coordinate, then seeded."""
+    j = u2_coordinate(flags)
+    span = max(1.0, float(np.max(np.abs(q - p))))
+    mid = 0.5 * (p + q)
+    out = []
+    for factor in (0.5, -0.5, 1.0, -1.0):
+        w = mid.copy()
+        w[j] += factor * span
+        out.append(w)
+    rng = np.random.default_rng(7)
+    for _ in range(8):
+        out.append(mid + rng.normal(scale=0.5 * span, size=p.size))
+    return out
+
+
+def _plan_in_chart(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: str,
+                   hitch_length: float, deadline: float) -> list[_Piece]:
+    """Segments from za to zb inside one chart: one if possible, else via points."""
+    p, q = chart.phi(za), chart.phi(zb)
+    try:
+        trajectory, method = _single_segment(chart, p, q, mode, hitch_length, deadline)
+        return [_Piece(chart, trajectory, 'single segment', method)]
+    except UnreachableError as exc:
+        why = str(exc)
+    flags = chart.pattern.singular
+    for w in _via_points(flags, p, q):
+        if time.perf_counter() > deadline:
+            break
+        try:
+            first, m1 = _single_segment(chart, p, w, mode, hitch_length, deadline)
+            second, m2 = _single_segment(chart, w, q, mode, hitch_length, deadline)
+        except UnreachableError:
+            continue
+        reason = f'via point in chart {chart.pattern} because one segment fails: {why}'
+        return [_Piece(chart, first, reason, m1), _Piece(chart, second, reason, m2)]
+    raise UnreachableError(f'no single segment or via point reaches the goal in chart '
+                           f'{chart.pattern}: {why}')
+
+
+# -- step 5: chains of charts ------------------------------------------------------------
+def _way_points(za: np.ndarray, zb: np.ndarray, pieces: int) -> list[np.ndarray]:
+    """Cut the straight line in (ξ, θ0, hitch angles) into ``pieces`` parts."""
+    hitch_a = _wrap(np.diff(za[2:]))
+    hitch_b = _wrap(np.diff(zb[2:]))
+    theta_a = za[2]
+    theta_b = theta_a + float(_wrap(zb[2] - za[2]))
+    out = [za]
+    for k in range(1, pieces):
+        f = k / pieces
+        hitch = (1 - f) * hitch_a + f * hitch_b
+        theta0 = (1 - f) * theta_a + f * theta_b
+        xy = (1 - f) * za[:2] + f * zb[:2]
+        out.append(np.concatenate([xy, [theta0], theta0 + np.cumsum(hitch)]))
+    out.append(zb)
+    return out
+
+
+def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
+               deadline: float, max_pieces: int) -> tuple[list[_Piece], str]:
+    chart = select_chart(za, zb)
+    why = 'no single chart contains both start and goal'
+    if chart is not None:
+        try:
+            pieces = _plan_in_chart(chart, za, zb, mode, hitch_length, deadline)
+            count = len(pieces)
+            return pieces, (f'{count} segment{"s" if count > 1 else ""} in one chart '
+                            f'{chart.pattern}')
+        except UnreachableError as exc:
+            why = str(exc)
+    for count in range(2, max_pieces + 1):
+        if time.perf_counter() > deadline:
+            break
+        points = _way_points(za, zb, count)
+        charts = [select_chart(a, b) for a, b in zip(points[:-1], points[1:])]
+        if any(c is None for c in charts):
+            continue
+        try:
+            pieces = []
+            for c, a, b in zip(charts, points[:-1], points[1:]):
+                assert c is not None
+                pieces += _plan_in_chart(c, a, b, mode, hitch_length, deadline)
+        except UnreachableError:
+            continue
+        patterns = ' -> '.join(str(c.pattern) for c in charts)
+        return pieces, (f'chain of {count} charts ({patterns}) because {why}; '
+                        f'{len(pieces)} segments')
+    raise UnreachableError(f'goal not reached within {max_pieces} charts and the time limit: '
+                           f'{why}')
+
+
+# -- the entry point ------------------------------------------------------------------------
+def plan(start: Sequence[float], goal: Sequence[float], *, trailers: int | None = None,
+         mode: str = 'gentle', duration: float | None = None,
+         max_speed: float | None = None, max_yaw_rate: float | None = None,
+         hitch_length: float = 1.0, time_limit: float = 2.0, max_charts: int = 8) -> Plan:
+    """Plan an exact motion of the n-trailer from ``start`` to ``goal``.
+
+    Parameters
+    ----------
+    start, goal : array_like, shape (n + 3,)
+        Configurations (ξ1, ξ2, θ0, …, θn): the last trailer's axle in m, headings in
+        rad (θ0 the last trailer, θn the car).
+    trailers : int, optional
+        n; when given the lengths must match.
+    mode : {'gentle', 'minimal'}
+        Least-effort exact plan (default) or the paper's minimal polynomial plan.
+    duration : float, optional
+        Total duration T in s. Without it, T is the smallest that respects the limits.
+    max_speed : float, optional
+        Limit on |v2| in m/s.
+    max_yaw_rate : float, optional
+        Limit on |v1| in rad/s.
+    hitch_length : float
+        L in m (> 0).
+    time_limit : float
+        Wall-time budget of the search in s (> 0).
+    max_charts : int
+        Most charts of a chain (≥ 2).
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    ConfigurationError
+        Malformed configurations or parameters (wrong length, NaN, n < 0, bad mode,
+        zero or negative duration, neither duration nor both limits).
+    UnreachableError
+        No plan within the limits; the message says why (e.g. the duration is too
+        short for the limits, no chain of charts found).
+    PlanningError
+        A numerical failure (the plan would miss the goal).
+    """
+    started = time.perf_counter()
+    # Step 1: validation and scaling to the unit model.
+    if trailers is not None and (not isinstance(trailers, (int, np.integer))
+                                 or isinstance(trailers, bool)):
+        raise ConfigurationError(f'trailers must be an integer, got {trailers!r}')
+    if trailers is not None and trailers < 0:
+        raise ConfigurationError(f'number of trailers must be >= 0, got {trailers}')
+    zs = validate_configuration(start, trailers, name='start configuration')
+    zg = validate_configuration(goal, zs.size - 3, name='goal configuration')
+    if mode not in MODES:
+        raise ConfigurationError(f"mode must be 'gentle' or 'minimal', got {mode!r}")
+    length = _positive(hitch_length, 'hitch_length', 'm')
+    assert length is not None
+    total = _positive(duration, 'duration', 's')
+    speed = _positive(max_speed, 'max_speed', 'm/s')
+    yaw = _positive(max_yaw_rate, 'max_yaw_rate', 'rad/s')
+    budget = _positive(time_limit, 'time_limit', 's')
+    assert budget is not None
+    if total is None and (speed is None or yaw is None):
+        raise ConfigurationError('give a duration, or both max_speed and max_yaw_rate to '
+                                 'choose the duration from')
+    if not isinstance(max_charts, int) or max_charts < 2:
+        raise ConfigurationError(f'max_charts must be an integer >= 2, got {max_charts!r}')
+    n = zs.size - 3
+    unit_start, unit_goal = zs.copy(), zg.copy()
+    unit_start[:2] /= length
+    unit_goal[:2] /= length
+    deadline = started + budget
+
+    # Steps 2–5: unit-model segments.
+    if configuration_error(unit_start, unit_goal) == 0.0:
+        raise UnreachableError('start and goal are the same configuration: nothing to plan '
+                               '(a zero-length plan has no duration)')
+    pieces, reason = _plan_unit(unit_start, unit_goal, mode, length, deadline, max_charts)
+
+    # Step 6: time scaling.
+    peaks = []
+    for piece in pieces:
+        seg = Segment(piece.chart, piece.trajectory, 0.0, 1.0, length, piece.reason,
+                      piece.method)
+        peaks.append(seg.peak_unit_commands())
+    need = [max(v1 / (yaw or 1.0), v2 / (speed or 1.0)) for v1, v2 in peaks]
+    need = [max(value, 1e-12) for value in need]
+    if total is None:
+        durations = need
+    else:
+        durations = [total * value / sum(need) for value in need]
+        if speed is not None or yaw is not None:
+            shortest = sum(need) if speed is not None and yaw is not None else None
+            over = [(v1 / d, v2 / d) for (v1, v2), d in zip(peaks, durations)]
+            too_fast = any((yaw is not None and a > yaw * (1 + 1e-9))
+                           or (speed is not None and b > speed * (1 + 1e-9)) for a, b in over)
+            if too_fast:
+                hint = f'; it needs at least {shortest:.6g} s' if shortest else ''
+                raise UnreachableError(f'duration {total:g} s is too short for the velocity '
+                                       f'limits{hint}')
+    segments = []
+    t = 0.0
+    for piece, dur in zip(pieces, durations):
+        segments.append(Segment(piece.chart, piece.trajectory, t, dur, length, piece.reason,
+                                piece.method))
+        t += dur
+
+    # Step 7: verification and summary.
+    last = segments[-1]
+    end = last.configuration(np.array(last.t_end))
+    error = configuration_error(end, zg)
+    if not error <= GOAL_TOLERANCE * max(1.0, float(np.max(np.abs(zg[:2])))):
+        raise PlanningError(f'planned end configuration misses the goal by {error:.3g} '
+                            f'(tolerance {GOAL_TOLERANCE:g}); refusing the plan')
+    crossings = tuple(Crossing(j, ts) for seg in segments for j, ts in seg.singular_crossings())
+    margin = min(seg.min_margin()[0] for seg in segments)
+    effort = sum(seg.effort() for seg in segments)
+    return Plan(n, mode, length, zs.copy(), zg.copy(), tuple(segments), crossings, effort,
+                margin, error, time.perf_counter() - started, reason)
+
+
+# Keep PatternError importable from here for callers that catch planner errors by name.
+_ = PatternError

@@ -1,0 +1,631 @@
+"""Exact integration of the Kumpera–Ruiz system for polynomial controls (paper §4).
+
+For polynomial controls u1(t), u2(t) on t ∈ [0, 1] the triangular system
+x_N' = u1, x_j' = g_j(x_{j+1}, …, x_N) u2 (see :mod:`.kumpera_ruiz`) is solved by
+successive quadratures from x_N down to x_1 (the step from nice-controls to
+polynomial-system): every x_j(t) is a polynomial in t, computed exactly by
+polynomial products and integrals — no numerical ODE integration.
+
+Basis
+-----
+Controls and trajectories are expanded in the *shifted Chebyshev* basis
+T*_k(t) = T_k(2t − 1) on [0, 1]: the space of degree-D polynomials is the same as
+with monomials, but coefficients stay of the size of the values, so products,
+integrals and the solver's linear algebra are well conditioned. T*_k(1) = 1, so
+x(1) is the sum of the coefficients. :meth:`PolynomialControls.from_monomial`
+converts the paper's monomial controls (matlab-controls).
+
+Derivatives
+-----------
+The Jacobian of x(1) (or of x(t_k)) with respect to the stacked coefficient vector
+[u1 coefficients, u2 coefficients] is propagated in forward mode through the same
+products (Leibniz rule), so it is exact up to rounding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Sequence
+
+import numpy as np
+from numpy.polynomial import chebyshev as cheb
+from numpy.polynomial import Chebyshev, Polynomial
+
+from .errors import ConfigurationError, PatternError
+from .kumpera_ruiz import (SingularLike, kappa2_factors, kr_velocity, normalize_singular,
+                           time_degrees)
+
+__all__ = [
+    'BASIS',
+    'PolynomialControls',
+    'KRTrajectory',
+    'EndpointMap',
+    'endpoint_map',
+    'kr_trajectory',
+    'endpoint',
+    'endpoint_jacobian',
+    'trajectory_jacobian',
+    'validate_point',
+]
+
+#: Name of the only supported coefficient basis: shifted Chebyshev T_k(2t − 1).
+BASIS = 'chebyshev'
+
+
+# ---------------------------------------------------------------------------
+# Controls
+# ---------------------------------------------------------------------------
+
+def _coefficients(values: Sequence[float], name: str) -> np.ndarray:
+    """Return a read-only, finite, non-empty 1-D float copy of ``values``."""
+    try:
+        arr = np.array(values, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f'{name} coefficients must be numbers: {exc}') from None
+    if arr.ndim != 1 or arr.size == 0:
+        raise ConfigurationError(
+            f'{name} coefficients must be a non-empty 1-D sequence, got shape {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        bad = np.flatnonzero(~np.isfinite(arr)).tolist()
+        raise ConfigurationError(f'{name} coefficients are not finite at indices {bad}')
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class PolynomialControls:
+    """Polynomial controls u1(t), u2(t) on t ∈ [0, 1] in the shifted Chebyshev basis.
+
+    Parameters
+    ----------
+    u1 : array_like, shape (d1 + 1,)
+        Coefficients of u1(t) = Σ_k u1[k] T_k(2t − 1) (unit of x_N per unit time).
+    u2 : array_like, shape (d2 + 1,)
+        Coefficients of u2(t); ``u2 = [b0]`` is the paper's constant u2 = b0.
+    basis : str
+        Must be ``'chebyshev'`` (:data:`BASIS`).
+
+    Raises
+    ------
+    ConfigurationError
+        Empty, non-1-D or non-finite coefficients, or an unknown basis.
+
+    Notes
+    -----
+    Instances are immutable (the arrays are read-only copies); ``==`` compares
+    coefficients exactly.
+    """
+
+    u1: np.ndarray
+    u2: np.ndarray
+    basis: str = BASIS
+
+    def __post_init__(self) -> None:
+        if self.basis != BASIS:
+            raise ConfigurationError(
+                f'control basis must be {BASIS!r} (shifted Chebyshev on [0, 1]), '
+                f'got {self.basis!r}')
+        object.__setattr__(self, 'u1', _coefficients(self.u1, 'u1'))
+        object.__setattr__(self, 'u2', _coefficients(self.u2, 'u2'))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, PolynomialControls):
+            return NotImplemented
+        return (self.basis == other.basis and np.array_equal(self.u1, other.u1)
+                and np.array_equal(self.u2, other.u2))
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def degrees(self) -> tuple[int, int]:
+        """Degrees (d1, d2) of u1 and u2."""
+        return self.u1.size - 1, self.u2.size - 1
+
+    @property
+    def size(self) -> int:
+        """Number d1 + d2 + 2 of coefficients (length of :attr:`vector`)."""
+        return self.u1.size + self.u2.size
+
+    @property
+    def vector(self) -> np.ndarray:
+        """Stacked coefficients [u1, u2], shape (d1 + d2 + 2,) (a fresh array)."""
+        return np.concatenate([self.u1, self.u2])
+
+    @classmethod
+    def from_vector(cls, vector: Sequence[float], u1_degree: int) -> 'PolynomialControls':
+        """Split a stacked vector [u1 coefficients, u2 coefficients].
+
+        Parameters
+        ----------
+        vector : array_like, shape (d1 + d2 + 2,)
+        u1_degree : int
+            d1; the remaining entries are the u2 coefficients.
+        """
+        vec = np.asarray(vector, dtype=float)
+        if vec.ndim != 1 or not 0 <= u1_degree < vec.size - 1:
+            raise ConfigurationError(
+                f'cannot split a coefficient vector of shape {vec.shape} with u1 degree '
+                f'{u1_degree}: need 1-D with at least {u1_degree + 2} entries')
+        return cls(vec[:u1_degree + 1], vec[u1_degree + 1:])
+
+    @classmethod
+    def from_monomial(cls, u1: Sequence[float], u2: Sequence[float]) -> 'PolynomialControls':
+        """Build controls from monomial coefficients u(t) = Σ_k c_k t^k.
+
+        Parameters
+        ----------
+        u1, u2 : array_like, shapes (d1 + 1,), (d2 + 1,)
+            Coefficients of t^0, t^1, … (matlab-controls: u1 = [a2, a3, a4, a5],
+            u2 = [a1]).
+        """
+        c1 = _coefficients(u1, 'u1')
+        c2 = _coefficients(u2, 'u2')
+        return cls(_monomial_to_chebyshev(c1), _monomial_to_chebyshev(c2))
+
+    def to_monomial(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the monomial coefficients (of t^0, t^1, …) of u1 and u2."""
+        return _chebyshev_to_monomial(self.u1), _chebyshev_to_monomial(self.u2)
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return u1(t), u2(t), each of the shape of ``t``."""
+        s = 2.0 * np.asarray(t, dtype=float) - 1.0
+        return cheb.chebval(s, self.u1), cheb.chebval(s, self.u2)
+
+
+def _monomial_to_chebyshev(coef: np.ndarray) -> np.ndarray:
+    out = Polynomial(coef).convert(kind=Chebyshev, domain=[0.0, 1.0]).coef
+    return np.pad(out, (0, max(0, coef.size - out.size)))[:coef.size]
+
+
+def _chebyshev_to_monomial(coef: np.ndarray) -> np.ndarray:
+    out = Chebyshev(coef, domain=[0.0, 1.0]).convert(kind=Polynomial).coef
+    return np.pad(out, (0, max(0, coef.size - out.size)))[:coef.size]
+
+
+# ---------------------------------------------------------------------------
+# Chebyshev arithmetic on stacked (value, Jacobian) arrays
+# ---------------------------------------------------------------------------
+
+@lru_cache(maxsize=None)
+def _integration_matrix(length: int) -> np.ndarray:
+    """Matrix (L, L + 1) mapping coefficients of f to those of ∫_0^t f.
+
+    With s = 2t − 1, ∫_0^t f dt' = ½ ∫_{−1}^s f ds' (scale ½, lower bound −1).
+    """
+    mat = cheb.chebint(np.eye(length), m=1, lbnd=-1.0, scl=0.5, axis=1)
+    mat.flags.writeable = False
+    return mat
+
+
+@lru_cache(maxsize=None)
+def _product_indices(la: int, lb: int) -> np.ndarray:
+    """Gather indices (3, la, la + lb − 1) of the Chebyshev multiplication matrix.
+
+    T_i T_k = ½ (T_{i+k} + T_{|i−k|}), so the coefficient of T_j in T_i · Σ b_k T_k
+    is ½ (b_{j−i} + b_{i+j} + [j > 0] b_{i−j}); out-of-range indices point to a
+    zero appended to b (index lb).
+    """
+    i = np.arange(la)[:, None]
+    j = np.arange(la + lb - 1)[None, :]
+    idx = np.stack(np.broadcast_arrays(j - i, i + j, np.where(j > 0, i - j, -1)))
+    idx = np.where((idx >= 0) & (idx < lb), idx, lb)
+    idx.flags.writeable = False
+    return idx
+
+
+def _mul_matrix(b: np.ndarray, la: int) -> np.ndarray:
+    """Matrix (la, la + len(b) − 1) of multiplication by the Chebyshev series b."""
+    padded = np.append(b, 0.0)
+    return 0.5 * padded[_product_indices(la, b.size)].sum(axis=0)
+
+
+def _stacked_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Product of two stacked arrays [value; Jacobian rows] (Leibniz rule).
+
+    Parameters
+    ----------
+    a, b : numpy.ndarray, shapes (r, la), (r, lb)
+        Row 0 holds Chebyshev coefficients, rows 1.. their derivatives with respect
+        to the r − 1 active unknowns.
+
+    Returns
+    -------
+    numpy.ndarray, shape (r, la + lb − 1)
+    """
+    if b.shape[1] == 1:
+        a, b = b, a
+    if a.shape[1] == 1:
+        # Multiplication by a constant: d(αb) = dα b + α db.
+        out = b * a[0, 0]
+        if out.shape[0] > 1:
+            out[1:] += a[1:, :1] * b[0]
+        return out
+    # [a; Da] @ M_b gives [ab; Da b]; then add a Db.
+    out = a @ _mul_matrix(b[0], a.shape[1])
+    if out.shape[0] > 1:
+        out[1:] += b[1:] @ _mul_matrix(a[0], b.shape[1])
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Precomputed structure per (pattern, degrees)
+# ---------------------------------------------------------------------------
+
+class EndpointMap:
+    """Exact map from (p, control coefficients) to x(t) for one pattern and degrees.
+
+    Built once per (pattern, d1, d2) by :func:`endpoint_map` (cached); its methods do
+    no validation, so they are the fast path used by :mod:`.solver`.
+
+    Parameters
+    ----------
+    flags : tuple of bool, length n
+        Prolongation sequence.
+    u1_degree, u2_degree : int
+        Degrees d1, d2 of the controls.
+
+    Attributes
+    ----------
+    dimension : int
+        N = n + 3.
+    degrees : tuple of int, length N
+        Degree in t of each x_j(t).
+    """
+
+    def __init__(self, flags: tuple[bool, ...], u1_degree: int, u2_degree: int) -> None:
+        self.flags = flags
+        self.u1_degree = u1_degree
+        self.u2_degree = u2_degree
+        self.dimension = len(flags) + 3
+        self.degrees = time_degrees(flags, u1_degree, u2_degree)
+        factors = kappa2_factors(flags)
+        # Plan the quadratures x_{N−1}, …, x_1. Each integrand u2 · ∏ x_i is built
+        # as a chain of products keyed by its prefix (u2, i_1, i_2, …) with the
+        # factor indices in decreasing order, so that integrands sharing the
+        # factors of the later singular prolongations reuse the same products.
+        slots: dict[tuple[int, ...], int] = {(): 0}
+        self._products: list[tuple[int, int, int]] = []     # (dest, src, factor)
+        self._quadratures: list[tuple[int, int]] = []       # (coordinate, slot)
+        for j in range(self.dimension - 2, -1, -1):
+            key: tuple[int, ...] = ()
+            for i in factors[j]:
+                new = key + (i,)
+                if new not in slots:
+                    slots[new] = len(slots)
+                    self._products.append((slots[new], slots[key], i))
+                key = new
+            self._quadratures.append((j, slots[key]))
+        self._slot_count = len(slots)
+        # Warm the caches of the matrices used at every evaluation.
+        _integration_matrix(u1_degree + 1)
+        for j in range(self.dimension - 1):
+            _integration_matrix(self.degrees[j])
+
+    # -- core propagation ---------------------------------------------------
+
+    def propagate(self, p: np.ndarray, c1: np.ndarray, c2: np.ndarray,
+                  mode: int = 0) -> list[np.ndarray]:
+        """Integrate the system and return the stacked coefficients of every x_j.
+
+        Parameters
+        ----------
+        p : numpy.ndarray, shape (N,)
+            Start point x(0).
+        c1, c2 : numpy.ndarray, shapes (d1 + 1,), (d2 + 1,)
+            Chebyshev coefficients of u1 and u2.
+        mode : {0, 1, 2}
+            0: values only; 1: also derivatives with respect to c1; 2: with respect
+            to [c1, c2].
+
+        Returns
+        -------
+        list of numpy.ndarray, length N
+            Entry j has shape (1 + m, deg x_j + 1): row 0 the coefficients of
+            x_j(t), rows 1.. their derivatives with respect to the m active unknowns
+            (m = 0, d1 + 1 or d1 + d2 + 2).
+        """
+        m1 = c1.size if mode else 0
+        m2 = c2.size if mode == 2 else 0
+        rows = 1 + m1 + m2
+        # Step 1: the controls as stacked arrays (value row, identity derivative).
+        u1 = np.zeros((rows, c1.size))
+        u1[0] = c1
+        u2 = np.zeros((rows, c2.size))
+        u2[0] = c2
+        if m1:
+            u1[1:1 + m1] = np.eye(m1)
+        if m2:
+            u2[1 + m1:] = np.eye(m2)
+        xs: list[np.ndarray] = [None] * self.dimension   # type: ignore[list-item]
+        # Step 2: x_N = p_N + ∫_0^t u1.
+        last = u1 @ _integration_matrix(c1.size)
+        last[0, 0] += p[-1]
+        xs[-1] = last
+        # Step 3: x_j = p_j + ∫_0^t u2 ∏ x_i, from j = N − 1 down to 1; the
+        # integrand of x_j only involves already computed x_i (i > j).
+        prods: list[np.ndarray] = [None] * self._slot_count   # type: ignore[list-item]
+        prods[0] = u2
+        pi = 0
+        for j, slot in self._quadratures:
+            while pi < len(self._products) and self._products[pi][0] <= slot:
+                dest, src, factor = self._products[pi]
+                prods[dest] = _stacked_product(prods[src], xs[factor])
+                pi += 1
+            integrand = prods[slot]
+            xj = integrand @ _integration_matrix(integrand.shape[1])
+            xj[0, 0] += p[j]
+            xs[j] = xj
+        return xs
+
+    # -- convenience --------------------------------------------------------
+
+    def endpoint(self, p: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
+        """Return x(1), shape (N,) (T_k(1) = 1: the sums of the coefficients)."""
+        xs = self.propagate(p, c1, c2, 0)
+        return np.array([x[0].sum() for x in xs])
+
+    def endpoint_jacobian(self, p: np.ndarray, c1: np.ndarray, c2: np.ndarray,
+                          mode: int = 2) -> tuple[np.ndarray, np.ndarray]:
+        """Return x(1), shape (N,), and its Jacobian, shape (N, m).
+
+        ``mode`` 1 differentiates with respect to c1 only (m = d1 + 1), 2 with respect
+        to [c1, c2] (m = d1 + d2 + 2).
+        """
+        xs = self.propagate(p, c1, c2, mode)
+        sums = np.array([x.sum(axis=1) for x in xs])
+        return sums[:, 0], sums[:, 1:]
+
+    def coefficients(self, p: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
+        """Return the Chebyshev coefficients of x(t), zero-padded, shape (N, L)."""
+        xs = self.propagate(p, c1, c2, 0)
+        out = np.zeros((self.dimension, max(self.degrees) + 1))
+        for j, x in enumerate(xs):
+            out[j, :x.shape[1]] = x[0]
+        return out
+
+
+def endpoint_map(singular: SingularLike, u1_degree: int, u2_degree: int) -> EndpointMap:
+    """Return the cached :class:`EndpointMap` of a pattern and control degrees.
+
+    Parameters
+    ----------
+    singular : Pattern or sequence of bool, length n
+    u1_degree, u2_degree : int
+        Degrees d1, d2 ≥ 0 of u1 and u2.
+    """
+    flags = normalize_singular(singular)
+    if int(u1_degree) != u1_degree or int(u2_degree) != u2_degree \
+            or u1_degree < 0 or u2_degree < 0:
+        raise ConfigurationError(
+            f'control degrees must be integers >= 0, got {u1_degree!r}, {u2_degree!r}')
+    return _endpoint_map(flags, int(u1_degree), int(u2_degree))
+
+
+@lru_cache(maxsize=256)
+def _endpoint_map(flags: tuple[bool, ...], d1: int, d2: int) -> EndpointMap:
+    return EndpointMap(flags, d1, d2)
+
+
+# ---------------------------------------------------------------------------
+# Public functions with validation
+# ---------------------------------------------------------------------------
+
+def validate_point(point: Sequence[float], flags: tuple[bool, ...],
+                   name: str = 'p') -> np.ndarray:
+    """Check and convert one point of KR coordinates.
+
+    Parameters
+    ----------
+    point : array_like, shape (N,)
+    flags : tuple of bool, length n
+        Pattern, fixing N = n + 3.
+    name : str
+        Name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,), float64
+
+    Raises
+    ------
+    ConfigurationError
+        Not numbers, not one-dimensional, or not finite.
+    PatternError
+        Length different from n + 3.
+    """
+    try:
+        arr = np.asarray(point, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f'{name} must be a sequence of numbers: {exc}') from None
+    if arr.ndim != 1:
+        raise ConfigurationError(f'{name} must be one-dimensional, got shape {arr.shape}')
+    dim = len(flags) + 3
+    if arr.size != dim:
+        raise PatternError(
+            f'{name} has {arr.size} KR coordinates but the pattern has {len(flags)} joints '
+            f'(N = n + 3 = {dim})')
+    if not np.all(np.isfinite(arr)):
+        bad = np.flatnonzero(~np.isfinite(arr)).tolist()
+        raise ConfigurationError(f'{name} has non-finite entries at indices {bad}')
+    return arr
+
+
+def _check_controls(controls: PolynomialControls) -> PolynomialControls:
+    if not isinstance(controls, PolynomialControls):
+        raise ConfigurationError(
+            f'controls must be a PolynomialControls, got {type(controls).__name__}')
+    return controls
+
+
+@dataclass(frozen=True, eq=False)
+class KRTrajectory:
+    """Solution x(t), t ∈ [0, 1], of the KR system for polynomial controls.
+
+    Attributes
+    ----------
+    singular : tuple of bool, length n
+        Prolongation sequence.
+    start : numpy.ndarray, shape (N,)
+        x(0) = p.
+    controls : PolynomialControls
+    coefficients : numpy.ndarray, shape (N, L)
+        Shifted Chebyshev coefficients of x_1(t)..x_N(t), zero-padded to the largest
+        length L = max degree + 1.
+    degrees : tuple of int, length N
+        Degree in t of each x_j.
+    """
+
+    singular: tuple[bool, ...]
+    start: np.ndarray
+    controls: PolynomialControls
+    coefficients: np.ndarray
+    degrees: tuple[int, ...]
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        """Evaluate x(t).
+
+        Parameters
+        ----------
+        t : array_like, shape (...)
+            Times in [0, 1] (values outside are the polynomial continuation).
+
+        Returns
+        -------
+        numpy.ndarray, shape (..., N)
+        """
+        s = 2.0 * np.asarray(t, dtype=float) - 1.0
+        return np.moveaxis(cheb.chebval(s, self.coefficients.T), 0, -1)
+
+    def derivative(self, t: np.ndarray) -> np.ndarray:
+        """Evaluate x'(t) (derivative of the polynomials), shape (..., N)."""
+        s = 2.0 * np.asarray(t, dtype=float) - 1.0
+        der = cheb.chebder(self.coefficients, m=1, scl=2.0, axis=1)
+        return np.moveaxis(cheb.chebval(s, der.T), 0, -1)
+
+    def velocity(self, t: np.ndarray) -> np.ndarray:
+        """Evaluate κ1(x(t)) u1(t) + κ2(x(t)) u2(t), shape (..., N).
+
+        Equal to :meth:`derivative` up to rounding; provided as a check.
+        """
+        u1, u2 = self.controls.evaluate(t)
+        return kr_velocity(self.singular, self(t), u1, u2)
+
+    def u1(self, t: np.ndarray) -> np.ndarray:
+        """Evaluate u1(t), shape of ``t``."""
+        return self.controls.evaluate(t)[0]
+
+    def u2(self, t: np.ndarray) -> np.ndarray:
+        """Evaluate u2(t), shape of ``t``."""
+        return self.controls.evaluate(t)[1]
+
+    @property
+    def end(self) -> np.ndarray:
+        """x(1), shape (N,)."""
+        return self.coefficients.sum(axis=1)
+
+
+def kr_trajectory(singular: SingularLike, p: Sequence[float],
+                  controls: PolynomialControls) -> KRTrajectory:
+    """Integrate x' = κ1 u1 + κ2 u2 exactly from x(0) = p for polynomial controls.
+
+    Parameters
+    ----------
+    singular : Pattern or sequence of bool, length n
+    p : array_like, shape (N,)
+        Start point in KR coordinates.
+    controls : PolynomialControls
+
+    Returns
+    -------
+    KRTrajectory
+
+    Raises
+    ------
+    PatternError, ConfigurationError
+        On inconsistent or non-finite inputs.
+    """
+    flags = normalize_singular(singular)
+    start = validate_point(p, flags, 'p')
+    controls = _check_controls(controls)
+    emap = endpoint_map(flags, *controls.degrees)
+    coef = emap.coefficients(start, controls.u1, controls.u2)
+    coef.flags.writeable = False
+    start.flags.writeable = False
+    return KRTrajectory(flags, start, controls, coef, emap.degrees)
+
+
+def endpoint(singular: SingularLike, p: Sequence[float],
+             controls: PolynomialControls) -> np.ndarray:
+    """Return x(1) for x(0) = p and polynomial controls.
+
+    Parameters
+    ----------
+    singular : Pattern or sequence of bool, length n
+    p : array_like, shape (N,)
+    controls : PolynomialControls
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+    """
+    flags = normalize_singular(singular)
+    start = validate_point(p, flags, 'p')
+    controls = _check_controls(controls)
+    return endpoint_map(flags, *controls.degrees).endpoint(start, controls.u1, controls.u2)
+
+
+def endpoint_jacobian(singular: SingularLike, p: Sequence[float],
+                      controls: PolynomialControls) -> tuple[np.ndarray, np.ndarray]:
+    """Return x(1) and its exact Jacobian with respect to [u1 coeffs, u2 coeffs].
+
+    Parameters
+    ----------
+    singular : Pattern or sequence of bool, length n
+    p : array_like, shape (N,)
+    controls : PolynomialControls
+        Degrees (d1, d2).
+
+    Returns
+    -------
+    x1 : numpy.ndarray, shape (N,)
+    jacobian : numpy.ndarray, shape (N, d1 + d2 + 2)
+        ``jacobian[j, k]`` = ∂x_{j+1}(1)/∂c_k with c = ``controls.vector``.
+    """
+    flags = normalize_singular(singular)
+    start = validate_point(p, flags, 'p')
+    controls = _check_controls(controls)
+    emap = endpoint_map(flags, *controls.degrees)
+    return emap.endpoint_jacobian(start, controls.u1, controls.u2, 2)
+
+
+def trajectory_jacobian(singular: SingularLike, p: Sequence[float],
+                        controls: PolynomialControls,
+                        t: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Return x(t_k) and its exact Jacobian with respect to [u1 coeffs, u2 coeffs].
+
+    Parameters
+    ----------
+    singular : Pattern or sequence of bool, length n
+    p : array_like, shape (N,)
+    controls : PolynomialControls
+    t : array_like, shape (K,)
+        Nodes in [0, 1].
+
+    Returns
+    -------
+    x : numpy.ndarray, shape (K, N)
+    jacobian : numpy.ndarray, shape (K, N, d1 + d2 + 2)
+    """
+    flags = normalize_singular(singular)
+    start = validate_point(p, flags, 'p')
+    controls = _check_controls(controls)
+    nodes = np.atleast_1d(np.asarray(t, dtype=float))
+    if nodes.ndim != 1 or not np.all(np.isfinite(nodes)):
+        raise ConfigurationError(f'nodes t must be a finite 1-D array, got {t!r}')
+    emap = endpoint_map(flags, *controls.degrees)
+    xs = emap.propagate(start, controls.u1, controls.u2, 2)
+    # Evaluate each stacked polynomial at the nodes: V (K, L) @ stacked.T (L, 1 + m).
+    vander = cheb.chebvander(2.0 * nodes - 1.0, max(emap.degrees))
+    out = np.stack([vander[:, :x.shape[1]] @ x.T for x in xs], axis=1)   # (K, N, 1+m)
+    return out[..., 0], out[..., 1:]

@@ -1,0 +1,316 @@
+"""One polynomial segment of a plan: a chart, KR controls and its place in time.
+
+A segment is planned on the paper's unit-hitch model over normalised time s ∈ [0, 1]
+(§4: u1 polynomial, u2 polynomial, x(s) by quadratures); it executes over physical
+time t ∈ [t_start, t_start + duration] with s = (t − t_start) / duration. The system is
+driftless, so a plan on [0, 1] executes on [0, T] with the commands divided by T; a hitch
+length L scales positions and the speed by L (see :mod:`.model`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from numpy.polynomial import legendre
+
+from .chart import Chart
+from .quadrature import KRTrajectory
+
+__all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_effort']
+
+
+def gauss_nodes(count: int, panels: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Composite Gauss–Legendre nodes and weights on [0, 1].
+
+    Parameters
+    ----------
+    count : int
+        Nodes per panel.
+    panels : int
+        Number of equal panels (violent plans have sharp peaks: use many).
+
+    Returns
+    -------
+    nodes, weights : numpy.ndarray, shape (count * panels,)
+    """
+    nodes, weights = legendre.leggauss(count)
+    left = np.arange(panels) / panels
+    s = (left[:, None] + 0.5 * (nodes[None, :] + 1.0) / panels).reshape(-1)
+    w = np.tile(0.5 * weights / panels, panels)
+    return s, w
+
+
+def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: int = 6,
+                  max_rounds: int = 14, max_panels: int = 4096
+                  ) -> tuple[float, np.ndarray, np.ndarray]:
+    """Adaptive composite Gauss–Legendre integration of a vectorized integrand on [0, 1].
+
+    Each round evaluates every open panel with ``nodes`` and ``2 * nodes`` points and
+    splits the panels whose two estimates differ by more than ``tolerance`` times the
+    running total; the loop is bounded by ``max_rounds`` and ``max_panels``.
+
+    Parameters
+    ----------
+    integrand : callable
+        Maps an array of s values, shape (m,), to values, shape (m,).
+
+    Returns
+    -------
+    value : float
+        The integral.
+    s, w : numpy.ndarray
+        The final nodes and weights (the fine rule of every panel), usable as a
+        quadrature rule adapted to this integrand.
+    """
+    coarse_x, coarse_w = legendre.leggauss(nodes)
+    fine_x, fine_w = legendre.leggauss(2 * nodes)
+    edges = np.linspace(0.0, 1.0, panels + 1)
+    lefts, widths = edges[:-1], np.diff(edges)
+    done_s, done_w, total_done = [], [], 0.0
+    for round_index in range(max_rounds):
+        half = 0.5 * widths[:, None]
+        mids = lefts[:, None] + half
+        xs_c = (mids + half * coarse_x[None, :]).reshape(-1)
+        xs_f = (mids + half * fine_x[None, :]).reshape(-1)
+        values = integrand(np.concatenate([xs_c, xs_f]))
+        vc = values[:xs_c.size].reshape(-1, nodes)
+        vf = values[xs_c.size:].reshape(-1, 2 * nodes)
+        est_c = np.sum(vc * coarse_w[None, :], axis=1) * half[:, 0]
+        est_f = np.sum(vf * fine_w[None, :], axis=1) * half[:, 0]
+        total = total_done + float(np.sum(est_f))
+        bad = np.abs(est_f - est_c) > tolerance * max(abs(total), 1e-300) / max(1, len(est_f))
+        if not np.all(np.isfinite(est_f)):
+            return float('inf'), xs_f, np.repeat(half[:, 0], 2 * nodes) * np.tile(fine_w, len(half))
+        last = round_index == max_rounds - 1 or 2 * np.count_nonzero(bad) + len(done_s) \
+            > max_panels
+        keep = ~bad | last
+        done_s.append(xs_f.reshape(-1, 2 * nodes)[keep].reshape(-1))
+        done_w.append((half[keep] * fine_w[None, :]).reshape(-1))
+        total_done += float(np.sum(est_f[keep]))
+        if not np.any(~keep):
+            break
+        lefts = np.concatenate([lefts[~keep], lefts[~keep] + 0.5 * widths[~keep]])
+        widths = np.concatenate([0.5 * widths[~keep], 0.5 * widths[~keep]])
+    s = np.concatenate(done_s)
+    w = np.concatenate(done_w)
+    order = np.argsort(s)
+    return total_done, s[order], w[order]
+
+
+def unit_commands(chart: Chart, trajectory: KRTrajectory, s: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Configurations and unit-model car commands along a KR trajectory.
+
+    Parameters
+    ----------
+    chart : Chart
+    trajectory : KRTrajectory
+    s : numpy.ndarray, shape (m,)
+        Normalised times in [0, 1].
+
+    Returns
+    -------
+    zeta : numpy.ndarray, shape (m, n + 3)
+        ψ(x(s)) on the unit model.
+    v1, v2 : numpy.ndarray, shape (m,)
+        Inverse feedback v1 = ν̂ u1 + η̂ u2, v2 = μ̂ u2 (per unit normalised time).
+    """
+    x = trajectory(s)
+    zeta = chart.psi(x)
+    u1, u2 = trajectory.controls.evaluate(s)
+    v1, v2 = chart.commands(zeta, u1, u2, check=False)
+    return zeta, v1, v2
+
+
+def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.0) -> float:
+    """∫_0^1 (ṽ1² + L² ṽ2²) ds of a KR trajectory in a chart (adaptive quadrature)."""
+    def integrand(s: np.ndarray) -> np.ndarray:
+        _, v1, v2 = unit_commands(chart, trajectory, s)
+        return v1 ** 2 + (hitch_length * v2) ** 2
+
+    return adaptive_rule(integrand)[0]
+
+
+@dataclass(frozen=True, eq=False)
+class Segment:
+    """A polynomial segment of a plan.
+
+    Attributes
+    ----------
+    chart : Chart
+        The chart (pattern and base point, unit model) the segment is planned in.
+    trajectory : KRTrajectory
+        x(s), u1(s), u2(s) for s ∈ [0, 1].
+    t_start : float
+        Start time in s.
+    duration : float
+        Duration in s (> 0).
+    hitch_length : float
+        L in m.
+    reason : str
+        Why this segment exists (e.g. 'single segment', 'via point: abnormal b0 = 0').
+    method : str
+        How its controls were found ('linear', 'quadratic-root-0', 'gentle', ...).
+    """
+
+    chart: Chart
+    trajectory: KRTrajectory
+    t_start: float
+    duration: float
+    hitch_length: float
+    reason: str
+    method: str
+
+    @property
+    def pattern(self) -> str:
+        """The chart pattern as text, e.g. ``'tan,R,S'``."""
+        return str(self.chart.pattern)
+
+    @property
+    def t_end(self) -> float:
+        """End time in s."""
+        return self.t_start + self.duration
+
+    @property
+    def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
+        """Shifted Chebyshev coefficients of u1 and u2 on s ∈ [0, 1]."""
+        return self.trajectory.controls.u1, self.trajectory.controls.u2
+
+    def local_time(self, t: np.ndarray) -> np.ndarray:
+        """Normalised time s = (t − t_start) / duration, clipped to [0, 1]."""
+        return np.clip((np.asarray(t, dtype=float) - self.t_start) / self.duration, 0.0, 1.0)
+
+    def to_physical(self, zeta_unit: np.ndarray) -> np.ndarray:
+        """Unit-model configurations → physical ones (positions times L)."""
+        out = np.array(zeta_unit, dtype=float, copy=True)
+        out[..., :2] *= self.hitch_length
+        return out
+
+    def to_unit(self, zeta: np.ndarray) -> np.ndarray:
+        """Physical configurations → unit model (positions divided by L)."""
+        out = np.array(zeta, dtype=float, copy=True)
+        out[..., :2] /= self.hitch_length
+        return out
+
+    def configuration(self, t: np.ndarray) -> np.ndarray:
+        """Planned configuration at times t (s), shape t.shape + (n + 3,)."""
+        s = self.local_time(t)
+        return self.to_physical(self.chart.psi(self.trajectory(s)))
+
+    def kr_state(self, t: np.ndarray) -> np.ndarray:
+        """KR coordinates x at times t (unit model), shape t.shape + (n + 3,)."""
+        return self.trajectory(self.local_time(t))
+
+    def commands(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Open-loop car commands (v1 rad/s, v2 m/s) at times t."""
+        s = np.atleast_1d(self.local_time(t))
+        _, v1, v2 = unit_commands(self.chart, self.trajectory, s)
+        shape = np.shape(t)
+        return ((v1 / self.duration).reshape(shape),
+                (v2 * self.hitch_length / self.duration).reshape(shape))
+
+    def feedback_commands(self, t: float, zeta: np.ndarray) -> tuple[float, float]:
+        """Closed-loop commands at a measured configuration (paper §5, step iv).
+
+        v1 = ν̂(ζ) u1(s) + η̂(ζ) u2(s), v2 = μ̂(ζ) u2(s), rescaled to physical time and L.
+
+        Raises
+        ------
+        ChartDomainError
+            The measured configuration is outside this segment's chart.
+        """
+        s = float(self.local_time(t))
+        u1, u2 = self.trajectory.controls.evaluate(np.array([s]))
+        v1, v2 = self.chart.commands(self.to_unit(np.asarray(zeta, dtype=float)),
+                                     float(u1[0]), float(u2[0]))
+        return float(v1) / self.duration, float(v2) * self.hitch_length / self.duration
+
+    def unit_effort(self) -> float:
+        """∫_0^1 (ṽ1² + L² ṽ2²) ds on the unit model (adaptive Gauss–Legendre, 1e-8)."""
+        return unit_effort(self.chart, self.trajectory, self.hitch_length)
+
+    def effort(self) -> float:
+        """Physical effort ∫ (v1² + v2²) dt over the segment."""
+        return self.unit_effort() / self.duration
+
+    def peak_unit_commands(self, samples: int = 257) -> tuple[float, float]:
+        """max |ṽ1| and max |L ṽ2| over the segment (unit time), on a fine grid."""
+        s = np.concatenate([np.linspace(0.0, 1.0, samples), gauss_nodes(32)[0]])
+        _, v1, v2 = unit_commands(self.chart, self.trajectory, s)
+        return float(np.max(np.abs(v1))), float(np.max(np.abs(v2))) * self.hitch_length
+
+    def min_margin(self, samples: int = 257) -> tuple[float, float, int]:
+        """Smallest chart margin along the segment, refined where it shrinks.
+
+        Returns
+        -------
+        margin : float
+        s : float
+            Normalised time where it occurs.
+        joint : int
+        """
+        s = np.linspace(0.0, 1.0, samples)
+        margins = self.chart.margins(self.chart.psi(self.trajectory(s)))
+        flat = int(np.argmin(margins))
+        k, joint = divmod(flat, margins.shape[1])
+        # Refine around the grid minimum by golden-section search on that joint.
+        lo, hi = s[max(k - 1, 0)], s[min(k + 1, samples - 1)]
+
+        def margin_at(value: float) -> float:
+            return float(self.chart.margins(self.chart.psi(self.trajectory(
+                np.array([value]))))[0, joint])
+
+        best_s, best = float(s[k]), float(margins[k, joint])
+        ratio = (math.sqrt(5.0) - 1.0) / 2.0
+        a, b = lo, hi
+        c, d = b - ratio * (b - a), a + ratio * (b - a)
+        fc, fd = margin_at(c), margin_at(d)
+        for _ in range(30):
+            if fc < fd:
+                b, d, fd = d, c, fc
+                c = b - ratio * (b - a)
+                fc = margin_at(c)
+            else:
+                a, c, fc = c, d, fd
+                d = a + ratio * (b - a)
+                fd = margin_at(d)
+        for value, m in ((c, fc), (d, fd)):
+            if m < best:
+                best_s, best = value, m
+        return best, best_s, joint
+
+    def singular_crossings(self, samples: int = 401) -> list[tuple[int, float]]:
+        """Joints i and times t where θ_i − θ_{i−1} crosses ±π/2 inside the segment.
+
+        Sign changes of cos(θ_i − θ_{i−1}) on a fine grid, refined by bisection to
+        1e-12 in s. Returns a list of (joint, physical time).
+        """
+        n = self.chart.trailers
+        if n == 0:
+            return []
+        s = np.linspace(0.0, 1.0, samples)
+
+        def cosines(values: np.ndarray) -> np.ndarray:
+            theta = self.chart.psi(self.trajectory(values))[..., 2:]
+            return np.cos(np.diff(theta, axis=-1))
+
+        g = cosines(s)
+        out = []
+        for joint in range(1, n + 1):
+            # A joint exactly on the locus at a segment end (|cos| at rounding level)
+            # touches it without crossing: such values count as zero, not as a sign.
+            col = np.where(np.abs(g[:, joint - 1]) < 1e-10, 0.0, g[:, joint - 1])
+            for k in np.flatnonzero(np.sign(col[:-1]) * np.sign(col[1:]) < 0):
+                a, b = s[k], s[k + 1]
+                ga = col[k]
+                for _ in range(45):
+                    mid = 0.5 * (a + b)
+                    gm = cosines(np.array([mid]))[0, joint - 1]
+                    if np.sign(gm) == np.sign(ga):
+                        a, ga = mid, gm
+                    else:
+                        b = mid
+                out.append((joint, self.t_start + 0.5 * (a + b) * self.duration))
+        return sorted(out, key=lambda item: item[1])

@@ -1,0 +1,636 @@
+"""Steering the Kumpera–Ruiz system between two points (paper §4–§5).
+
+Minimal plan
+------------
+With the nice-controls of §4, u2 = b0 constant and u1 a polynomial of degree n + 1
+(n + 2 coefficients), the N = n + 3 end conditions x(1) = q form the
+polynomial-system of §4 in N unknowns. It is solved in three steps:
+
+1. The u2-coordinate x_{j*} (:func:`.kumpera_ruiz.u2_coordinate`) has x_{j*}' = u2,
+   so b0 = q_{j*} − p_{j*}. b0 = 0 is the abnormal case the method excludes
+   (:class:`UnreachableError`, the caller inserts a via point).
+2. With b0 fixed, equation j is a polynomial in the u1 coefficients a of the
+   structural degree :func:`.kumpera_ruiz.endpoint_u1_degrees`. The equations of
+   degree 1 are solved exactly from one evaluation of x(1) and of its Jacobian at
+   a = 0 (an affine map is its own linearisation).
+3. The remaining equations:
+
+   * none (every regular pattern, and e.g. (S, R)): one linear solve, method
+     ``'linear'``;
+   * exactly one quadratic (two trailers (R, S), (S, S); three trailers when the
+     car's joint is regular, NOTES.md item 9): the linear equations leave a line
+     a = a_p + s v; the quadratic restricted to it is α s² + β s + γ, whose three
+     coefficients are read exactly from three evaluations; both real roots are
+     returned (methods ``'quadratic-root-0'``, ``'quadratic-root-1'``), a negative
+     discriminant raises :class:`UnreachableError` (§5: the reachability parabola);
+   * otherwise (three trailers with a singular car joint: a quadratic and a cubic;
+     larger n): Newton's method with the exact Jacobian from deterministic seeds on
+     the affine set of the linear equations, methods ``'newton-seed-k'``.
+
+Every solution is checked: max_j |x_j(1) − q_j| ≤ tolerance · max(1, |p|∞, |q|∞).
+
+Projection
+----------
+:func:`project_to_endpoint` corrects an over-parametrised coefficient vector (u1 and
+u2 of any degrees) by minimum-norm Gauss–Newton steps until x(1) = q; a gentle-plan
+optimiser uses it to keep the end point exact at every iterate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+import math
+import time
+from typing import Sequence
+
+import numpy as np
+
+from .errors import ConfigurationError, PlanningError, UnreachableError
+from .kumpera_ruiz import SingularLike, endpoint_u1_degrees, normalize_singular, u2_coordinate
+from .quadrature import PolynomialControls, endpoint_map, validate_point
+
+__all__ = [
+    'KRSolution',
+    'MinimalStructure',
+    'minimal_structure',
+    'residual_scale',
+    'endpoint_residual',
+    'solve_minimal',
+    'project_to_endpoint',
+]
+
+#: Default relative end-point tolerance of every accepted solution.
+TOLERANCE = 1e-12
+
+#: Seed of the deterministic random starting points of the numerical solve.
+_SEED = 20000
+
+
+@dataclass(frozen=True, eq=False)
+class KRSolution:
+    """One minimal plan from p to q.
+
+    Attributes
+    ----------
+    controls : PolynomialControls
+        u1 of degree n + 1 and u2 = [b0] (shifted Chebyshev coefficients).
+    residual : float
+        max_j |x_j(1) − q_j| / max(1, |p|∞, |q|∞).
+    method : str
+        ``'linear'``, ``'quadratic-root-0'``, ``'quadratic-root-1'`` or
+        ``'newton-seed-k'`` (k the index of the starting point that converged).
+    iterations : int
+        Newton iterations spent on this solution (including polishing).
+    """
+
+    controls: PolynomialControls
+    residual: float
+    method: str
+    iterations: int = 0
+
+
+@dataclass(frozen=True)
+class MinimalStructure:
+    """Degree structure of the minimal-plan equations of one pattern.
+
+    Attributes
+    ----------
+    singular : tuple of bool, length n
+    u2_coordinate : int
+        0-based index j* of the equation fixing b0.
+    degrees : tuple of int, length N
+        Degree of x_{j+1}(1) in the u1 coefficients (0 for j*).
+    linear : tuple of int
+        0-based indices of the degree-1 equations.
+    nonlinear : tuple of int
+        0-based indices of the equations of degree ≥ 2.
+    method : {'linear', 'quadratic', 'newton'}
+        How :func:`solve_minimal` solves this pattern.
+    """
+
+    singular: tuple[bool, ...]
+    u2_coordinate: int
+    degrees: tuple[int, ...]
+    linear: tuple[int, ...]
+    nonlinear: tuple[int, ...]
+    method: str
+
+
+def minimal_structure(singular: SingularLike) -> MinimalStructure:
+    """Return the degree structure and solution method of a pattern's minimal plan.
+
+    Parameters
+    ----------
+    singular : Pattern or sequence of bool, length n
+
+    Returns
+    -------
+    MinimalStructure
+    """
+    return _minimal_structure(normalize_singular(singular))
+
+
+@lru_cache(maxsize=None)
+def _minimal_structure(flags: tuple[bool, ...]) -> MinimalStructure:
+    degrees = endpoint_u1_degrees(flags)
+    jstar = u2_coordinate(flags)
+    linear = tuple(j for j, d in enumerate(degrees) if d == 1)
+    nonlinear = tuple(j for j, d in enumerate(degrees) if d >= 2)
+    assert len(linear) + len(nonlinear) == len(degrees) - 1 and degrees[jstar] == 0
+    if not nonlinear:
+        method = 'linear'
+    elif len(nonlinear) == 1 and degrees[nonlinear[0]] == 2:
+        method = 'quadratic'
+    else:
+        method = 'newton'
+    return MinimalStructure(flags, jstar, degrees, linear, nonlinear, method)
+
+
+def residual_scale(p: np.ndarray, q: np.ndarray) -> float:
+    """Return the scale max(1, |p|∞, |q|∞) of the relative end-point residual."""
+    return max(1.0, float(np.max(np.abs(p))), float(np.max(np.abs(q))))
+
+
+def endpoint_residual(singular: SingularLike, p: Sequence[float], q: Sequence[float],
+                      controls: PolynomialControls) -> float:
+    """Return max_j |x_j(1) − q_j| / max(1, |p|∞, |q|∞) for controls from p.
+
+    Parameters
+    ----------
+    singular : Pattern or sequence of bool, length n
+    p, q : array_like, shape (N,)
+    controls : PolynomialControls
+    """
+    flags = normalize_singular(singular)
+    start = validate_point(p, flags, 'p')
+    goal = validate_point(q, flags, 'q')
+    if not isinstance(controls, PolynomialControls):
+        raise ConfigurationError(
+            f'controls must be a PolynomialControls, got {type(controls).__name__}')
+    x1 = endpoint_map(flags, *controls.degrees).endpoint(start, controls.u1, controls.u2)
+    return float(np.max(np.abs(x1 - goal))) / residual_scale(start, goal)
+
+
+def _check_positive_int(value: int, name: str) -> int:
+    if isinstance(value, bool) or int(value) != value or value < 1:
+        raise ConfigurationError(f'{name} must be an integer >= 1, got {value!r}')
+    return int(value)
+
+
+def _check_positive_float(value: float, name: str, allow_none: bool = False) -> float:
+    if value is None and allow_none:
+        return math.inf
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f'{name} must be a positive number, got {value!r}') from None
+    if not out > 0.0 or math.isnan(out):
+        raise ConfigurationError(f'{name} must be a positive number, got {value!r}')
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Minimal plan
+# ---------------------------------------------------------------------------
+
+class _System:
+    """The square system F(a) = x(1) − q without the u2-coordinate row (b0 fixed)."""
+
+    def __init__(self, flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray,
+                 b0: float) -> None:
+        n = len(flags)
+        self.emap = endpoint_map(flags, n + 1, 0)
+        self.p = p
+        self.q = q
+        self.c2 = np.array([b0])
+        self.rows = np.array([j for j in range(n + 3) if j != u2_coordinate(flags)])
+        self.scale = residual_scale(p, q)
+
+    def value(self, a: np.ndarray) -> np.ndarray:
+        """Residual x(1) − q of the N − 1 equations, shape (N − 1,)."""
+        return (self.emap.endpoint(self.p, a, self.c2) - self.q)[self.rows]
+
+    def value_and_jacobian(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residual, shape (N − 1,), and its Jacobian in a, shape (N − 1, N − 1)."""
+        x1, jac = self.emap.endpoint_jacobian(self.p, a, self.c2, 1)
+        return (x1 - self.q)[self.rows], jac[self.rows]
+
+    def relative(self, a: np.ndarray) -> float:
+        """Relative residual over all N equations (the u2 row included)."""
+        x1 = self.emap.endpoint(self.p, a, self.c2)
+        return float(np.max(np.abs(x1 - self.q))) / self.scale
+
+
+def _newton(system: _System, a: np.ndarray, max_iterations: int, tolerance: float,
+            deadline: float) -> tuple[np.ndarray, float, int]:
+    """Damped Newton iteration on the square system from ``a``.
+
+    Returns the last iterate, its relative residual (from the plain evaluation,
+    :meth:`_System.relative`) and the iterations spent. Stops as soon as the
+    residual is ≤ ``tolerance``; after ``max_iterations`` steps; at ``deadline``
+    (a :func:`time.perf_counter` value); when no halving of the Newton step
+    decreases ‖F‖₂ (a local minimum of the merit function, or the rounding floor);
+    or on divergence.
+    """
+    res, jac = system.value_and_jacobian(a)
+    merit = float(res @ res)
+    limit = 1e12 * system.scale
+    it = 0
+    while True:
+        # Converged? The Jacobian pass rounds differently from the plain
+        # evaluation, so confirm with the plain one (the one callers recompute).
+        if math.sqrt(merit) <= tolerance * system.scale:
+            rel = system.relative(a)
+            if rel <= tolerance:
+                return a, rel, it
+        if it >= max_iterations or time.perf_counter() > deadline:
+            break
+        it += 1
+        # Newton step J δ = −F (least squares if J is numerically singular).
+        try:
+            step = np.linalg.solve(jac, -res)
+        except np.linalg.LinAlgError:
+            step = np.linalg.lstsq(jac, -res, rcond=None)[0]
+        if not np.all(np.isfinite(step)):
+            break
+        # Backtracking: halve the step (at most 10 times) until ‖F‖₂ decreases.
+        lam = 1.0
+        for _ in range(10):
+            trial = a + lam * step
+            tres = system.value(trial)
+            tmerit = float(tres @ tres)
+            if tmerit < merit:
+                break
+            lam *= 0.5
+        else:
+            break
+        a = trial
+        if float(np.max(np.abs(a))) > limit:
+            break
+        res, jac = system.value_and_jacobian(a)
+        merit = float(res @ res)
+    if not (np.all(np.isfinite(a)) and np.isfinite(merit)):
+        return a, math.inf, it
+    return a, system.relative(a), it
+
+
+def _affine_solution(jac_lin: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-norm solution and null-space basis of a full-row-rank system.
+
+    Parameters
+    ----------
+    jac_lin : numpy.ndarray, shape (r, m), r ≤ m
+    rhs : numpy.ndarray, shape (r,)
+
+    Returns
+    -------
+    particular : numpy.ndarray, shape (m,)
+    null : numpy.ndarray, shape (m, m − r), orthonormal columns
+
+    Raises
+    ------
+    PlanningError
+        When ``jac_lin`` is numerically rank-deficient.
+    """
+    r = jac_lin.shape[0]
+    if not r:
+        return np.zeros(jac_lin.shape[1]), np.eye(jac_lin.shape[1])
+    # Equilibrate the rows (their scales differ by powers of b0): the solution set,
+    # hence its minimum-norm element and null space, is unchanged.
+    row_scale = np.max(np.abs(jac_lin), axis=1)
+    if not np.all(row_scale > 0.0):
+        raise PlanningError('a linear end-point equation does not depend on u1; '
+                            'cannot solve the minimal plan')
+    u, sing, vt = np.linalg.svd(jac_lin / row_scale[:, None])
+    if not sing[-1] > 1e-14 * sing[0]:
+        raise PlanningError(
+            f'the linear end-point equations are numerically rank-deficient (singular '
+            f'values {sing[0]:.3g} … {sing[-1]:.3g} after row scaling); cannot solve '
+            f'the minimal plan')
+    particular = vt[:r].T @ ((u.T @ (rhs / row_scale)) / sing)
+    return particular, vt[r:].T
+
+
+def _quadratic_roots(system: _System, row: int, a_p: np.ndarray,
+                     v: np.ndarray) -> list[np.ndarray]:
+    """Both real roots of the single quadratic equation on the line a_p + s v.
+
+    Parameters
+    ----------
+    row : int
+        Position of the quadratic equation in ``system.rows``.
+
+    Raises
+    ------
+    UnreachableError
+        When the discriminant is negative.
+    """
+    # f(s) = α s² + β s + γ exactly (degree 2 in a along a line), so three values
+    # determine it; h is of the size of a_p to keep the differences well scaled.
+    h = max(1.0, float(np.linalg.norm(a_p)))
+    f0 = system.value(a_p)[row]
+    fp = system.value(a_p + h * v)[row]
+    fm = system.value(a_p - h * v)[row]
+    alpha = (fp + fm - 2.0 * f0) / (2.0 * h * h)
+    beta = (fp - fm) / (2.0 * h)
+    gamma = f0
+    eq = system.rows[row] + 1
+    size = abs(beta) * h + abs(gamma) + abs(alpha) * h * h
+    if abs(alpha) * h * h <= 1e-14 * size:
+        # Degenerate leading coefficient (not expected for b0 ≠ 0): one root.
+        if abs(beta) * h <= 1e-14 * size:
+            raise UnreachableError(
+                f'equation x_{eq}(1) = q_{eq} does not depend on the free direction of '
+                f'the minimal controls; the goal is not reachable with them')
+        return [a_p + (-gamma / beta) * v]
+    disc = beta * beta - 4.0 * alpha * gamma
+    if disc < 0.0:
+        if disc >= -1e-12 * (beta * beta + 4.0 * abs(alpha * gamma)):
+            disc = 0.0          # tangent within rounding: one double root
+        else:
+            raise UnreachableError(
+                f'goal not reachable with the minimal controls: the quadratic '
+                f'{alpha:.6g} s^2 + {beta:.6g} s + {gamma:.6g} = 0 from x_{eq}(1) = q_{eq} '
+                f'has negative discriminant {disc:.6g} (beyond the reachability '
+                f'parabola, paper §5)')
+    # Numerically stable roots: one from the quadratic formula without cancellation,
+    # the other from the product of the roots γ / α.
+    root = math.sqrt(disc)
+    big = -0.5 * (beta + math.copysign(root, beta))
+    roots = [big / alpha]
+    if big != 0.0:
+        roots.append(gamma / big)
+    else:
+        roots.append(0.0)
+    return [a_p + s * v for s in roots]
+
+
+def solve_minimal(singular: SingularLike, p: Sequence[float], q: Sequence[float], *,
+                  max_iterations: int = 40, time_limit: float = 0.5, seeds: int = 16,
+                  tolerance: float = TOLERANCE,
+                  abnormal_tolerance: float = 1e-9) -> list[KRSolution]:
+    """Steer the KR system from p to q with the paper's minimal controls.
+
+    u2 = b0 constant and u1 of degree n + 1 (nice-controls; for n = 2 the
+    matlab-controls of §5): N unknowns for the N equations x(1) = q.
+
+    Parameters
+    ----------
+    singular : Pattern or sequence of bool, length n
+        Prolongation sequence of the chart.
+    p, q : array_like, shape (N,)
+        Start and goal in KR coordinates (N = n + 3).
+    max_iterations : int
+        Newton iterations per starting point of the numerical solve (``'newton'``
+        patterns only; closed forms use at most 3 polishing steps).
+    time_limit : float
+        Wall-time budget in s of the numerical solve; when it runs out the
+        solutions found so far are returned.
+    seeds : int
+        Number of deterministic starting points of the numerical solve (the first
+        is the minimum-norm solution of the linear equations, the second the
+        linearisation of the whole system at u1 = 0, the others pseudo-random).
+    tolerance : float
+        Accepted relative residual max_j |x_j(1) − q_j| / max(1, |p|∞, |q|∞).
+    abnormal_tolerance : float
+        |b0| ≤ abnormal_tolerance · max(1, |p|∞, |q|∞) counts as b0 = 0.
+
+    Returns
+    -------
+    list of KRSolution
+        At least one; sorted by increasing norm of the u1 coefficients and
+        de-duplicated.
+
+    Raises
+    ------
+    PatternError, ConfigurationError
+        Malformed pattern, points or parameters.
+    UnreachableError
+        Abnormal case b0 = 0 (message contains 'abnormal'), negative discriminant
+        of the quadratic ('discriminant'), or no converged Newton start
+        ('numerical solve failed').
+    PlanningError
+        Rank-deficient linear equations, or a closed-form solution that cannot be
+        brought within ``tolerance`` (rounding).
+    """
+    # Step 0: validate everything up front.
+    flags = normalize_singular(singular)
+    start = validate_point(p, flags, 'p')
+    goal = validate_point(q, flags, 'q')
+    max_iterations = _check_positive_int(max_iterations, 'max_iterations')
+    seeds = _check_positive_int(seeds, 'seeds')
+    time_limit = _check_positive_float(time_limit, 'time_limit')
+    tolerance = _check_positive_float(tolerance, 'tolerance')
+    abnormal_tolerance = _check_positive_float(abnormal_tolerance, 'abnormal_tolerance')
+    deadline = time.perf_counter() + time_limit
+    structure = _minimal_structure(flags)
+
+    # Step 1: b0 from the u2-coordinate.
+    jstar = structure.u2_coordinate
+    b0 = float(goal[jstar] - start[jstar])
+    scale = residual_scale(start, goal)
+    if abs(b0) <= abnormal_tolerance * scale:
+        raise UnreachableError(
+            f'abnormal case b0 = 0: the u2-coordinate x_{jstar + 1} (x_{jstar + 1}\' = u2) '
+            f'has q_{jstar + 1} - p_{jstar + 1} = {b0:.3g}, so the constant u2 = b0 of the '
+            f'minimal plan vanishes and only abnormal trajectories remain; insert a via '
+            f'point that changes x_{jstar + 1}')
+    system = _System(flags, start, goal, b0)
+
+    # Step 2: the degree-1 equations, exactly, from the linearisation at a = 0.
+    m = len(flags) + 2
+    zero = np.zeros(m)
+    res0, jac0 = system.value_and_jacobian(zero)
+    lin = [int(np.flatnonzero(system.rows == j)[0]) for j in structure.linear]
+    a_p, null = _affine_solution(jac0[lin], -res0[lin])
+
+    # Step 3: the remaining equations.
+    if structure.method == 'linear':
+        candidates = [(a_p, 'linear')]
+    elif structure.method == 'quadratic':
+        row = int(np.flatnonzero(system.rows == structure.nonlinear[0])[0])
+        roots = _quadratic_roots(system, row, a_p, null[:, 0])
+        candidates = [(a, 'quadratic') for a in roots]
+    else:
+        return _solve_newton(system, a_p, null, jac0, res0, max_iterations, seeds,
+                             tolerance, deadline, b0)
+
+    # Step 4 (closed forms): polish by at most 3 Newton steps and check.
+    found: list[tuple[np.ndarray, float, int]] = []
+    worst = 0.0
+    for a, _ in candidates:
+        rel = system.relative(a)
+        its = 0
+        if rel > tolerance:
+            a, rel, its = _newton(system, a, 3, tolerance, math.inf)
+        worst = max(worst, rel)
+        if rel <= tolerance:
+            found.append((a, rel, its))
+    if not found:
+        raise PlanningError(
+            f'closed-form minimal plan ({structure.method}) misses the goal by a relative '
+            f'residual {worst:.3g} > {tolerance:.3g} after polishing (rounding)')
+    found = _deduplicate(found)
+    out = []
+    for k, (a, rel, its) in enumerate(found):
+        method = 'linear' if structure.method == 'linear' else f'quadratic-root-{k}'
+        out.append(KRSolution(PolynomialControls(a, [b0]), rel, method, its))
+    return out
+
+
+def _deduplicate(found: list[tuple]) -> list[tuple]:
+    """Sort by ‖a‖ and drop entries within 1e-7 relative of an earlier one."""
+    found = sorted(found, key=lambda item: float(np.linalg.norm(item[0])))
+    kept: list[tuple] = []
+    for item in found:
+        a = item[0]
+        if all(np.linalg.norm(a - k[0]) > 1e-7 * max(1.0, np.linalg.norm(a)) for k in kept):
+            kept.append(item)
+    return kept
+
+
+def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.ndarray,
+                  res0: np.ndarray, max_iterations: int, seeds: int, tolerance: float,
+                  deadline: float, b0: float) -> list[KRSolution]:
+    """Newton's method from deterministic starting points on the linear equations' set."""
+    # Starting points a = a_p + null @ s: s = 0 (minimum-norm solution of the linear
+    # equations), the linearisation of the whole system at a = 0 projected onto the
+    # affine set, then pseudo-random s of growing spread.
+    starts = [a_p]
+    try:
+        lin_guess = np.linalg.solve(jac0, -res0)
+        starts.append(a_p + null @ (null.T @ (lin_guess - a_p)))
+    except np.linalg.LinAlgError:
+        pass
+    rng = np.random.default_rng(_SEED)
+    spread = max(1.0, float(np.linalg.norm(a_p)))
+    factors = (0.3, 1.0, 3.0, 10.0)
+    k = 0
+    while len(starts) < seeds:
+        s = rng.standard_normal(null.shape[1]) * spread * factors[k % len(factors)]
+        starts.append(a_p + null @ s)
+        k += 1
+    found: list[tuple[np.ndarray, float, int, int]] = []
+    best = math.inf
+    tried = 0
+    for index, a in enumerate(starts[:seeds]):
+        if time.perf_counter() > deadline:
+            break
+        tried += 1
+        a, rel, its = _newton(system, a, max_iterations, tolerance, deadline)
+        best = min(best, rel)
+        if rel <= tolerance:
+            found.append((a, rel, its, index))
+    if not found:
+        timed_out = time.perf_counter() > deadline
+        raise UnreachableError(
+            f'numerical solve failed: no Newton start of {tried}/{seeds} reached the goal '
+            f'within {max_iterations} iterations (best relative residual {best:.3g} > '
+            f'{tolerance:.3g})' + ('; time limit reached' if timed_out else ''))
+    return [KRSolution(PolynomialControls(a, [b0]), rel, f'newton-seed-{index}', its)
+            for a, rel, its, index in _deduplicate(found)]
+
+
+# ---------------------------------------------------------------------------
+# Projection onto the end-point constraint
+# ---------------------------------------------------------------------------
+
+def project_to_endpoint(singular: SingularLike, p: Sequence[float], q: Sequence[float],
+                        controls: PolynomialControls, *, max_iterations: int = 20,
+                        tolerance: float = TOLERANCE,
+                        weights: Sequence[float] | None = None,
+                        time_limit: float | None = None) -> PolynomialControls:
+    """Correct controls by minimum-norm Gauss–Newton steps so that x(1) = q.
+
+    Each step δ minimises Σ_k w_k δ_k² subject to J δ = q − x(1), with J the exact
+    Jacobian of x(1) with respect to the stacked coefficients [u1, u2]
+    (:func:`.quadrature.endpoint_jacobian`); a step that does not decrease the
+    residual is halved (up to 8 times).
+
+    Parameters
+    ----------
+    singular : Pattern or sequence of bool, length n
+    p, q : array_like, shape (N,)
+        Start and goal in KR coordinates.
+    controls : PolynomialControls
+        Initial guess, u1 and u2 of any degrees with d1 + d2 + 2 ≥ N coefficients.
+    max_iterations : int
+        Maximum number of Gauss–Newton steps.
+    tolerance : float
+        Required relative residual max_j |x_j(1) − q_j| / max(1, |p|∞, |q|∞).
+    weights : array_like, shape (d1 + d2 + 2,), optional
+        Positive weights of the minimum-norm metric (default all 1).
+    time_limit : float, optional
+        Wall-time budget in s (default unbounded).
+
+    Returns
+    -------
+    PolynomialControls
+        Same degrees as ``controls``, with relative end-point residual ≤ tolerance.
+
+    Raises
+    ------
+    PatternError, ConfigurationError
+        Malformed inputs, or fewer coefficients than equations.
+    PlanningError
+        Not converged; the message gives the residual.
+    """
+    # Step 0: validation.
+    flags = normalize_singular(singular)
+    start = validate_point(p, flags, 'p')
+    goal = validate_point(q, flags, 'q')
+    if not isinstance(controls, PolynomialControls):
+        raise ConfigurationError(
+            f'controls must be a PolynomialControls, got {type(controls).__name__}')
+    max_iterations = _check_positive_int(max_iterations, 'max_iterations')
+    tolerance = _check_positive_float(tolerance, 'tolerance')
+    deadline = time.perf_counter() + _check_positive_float(time_limit, 'time_limit', True)
+    dim = len(flags) + 3
+    if controls.size < dim:
+        raise ConfigurationError(
+            f'controls have {controls.size} coefficients, fewer than the {dim} end-point '
+            f'equations; raise the degree of u1 or u2')
+    if weights is None:
+        root_w = np.ones(controls.size)
+    else:
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (controls.size,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise ConfigurationError(
+                f'weights must be {controls.size} positive finite numbers, got shape '
+                f'{w.shape}')
+        root_w = np.sqrt(w)
+    emap = endpoint_map(flags, *controls.degrees)
+    d1 = controls.degrees[0]
+    scale = residual_scale(start, goal)
+    vec = controls.vector
+
+    def evaluate(v: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        x1, jac = emap.endpoint_jacobian(start, v[:d1 + 1], v[d1 + 1:], 2)
+        res = x1 - goal
+        return res, jac, float(np.max(np.abs(res)))
+
+    # Step 1: Gauss–Newton with the minimum-(weighted-)norm step of the
+    # under-determined linearisation, solved by least squares in the scaled
+    # variables δ̃ = √w δ.
+    res, jac, norm = evaluate(vec)
+    for _ in range(max_iterations):
+        if norm <= tolerance * scale or time.perf_counter() > deadline:
+            break
+        step = np.linalg.lstsq(jac / root_w, -res, rcond=None)[0] / root_w
+        lam = 1.0
+        for _ in range(8):
+            trial = vec + lam * step
+            tres, tjac, tnorm = evaluate(trial)
+            if tnorm < norm:
+                break
+            lam *= 0.5
+        if not np.isfinite(tnorm):
+            break
+        vec, res, jac, norm = trial, tres, tjac, tnorm
+    rel = norm / scale
+    if not rel <= tolerance:
+        raise PlanningError(
+            f'end-point projection did not converge: relative residual {rel:.3g} > '
+            f'{tolerance:.3g} after at most {max_iterations} Gauss-Newton steps')
+    return PolynomialControls(vec[:d1 + 1], vec[d1 + 1:])
