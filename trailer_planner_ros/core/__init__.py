@@ -4,6 +4,7 @@ Nothing in this package imports rclpy or a message package.
 """
 
 from .chart import Chart, ChartFunctions, JointMargin, chart_functions, universal_configuration
+from .execution import execute
 from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
                      TrailerPlannerError, UnreachableError)
 from .model import Trajectory, simulate, simulate_commands, vector_fields, velocity
@@ -16,7 +17,7 @@ __all__ = [
     'Chart', 'ChartFunctions', 'JointMargin', 'chart_functions', 'universal_configuration',
     'ChartDomainError', 'ConfigurationError', 'PatternError', 'PlanningError',
     'TrailerPlannerError', 'UnreachableError',
-    'Trajectory', 'simulate', 'simulate_commands', 'vector_fields', 'velocity',
+    'execute', 'Trajectory', 'simulate', 'simulate_commands', 'vector_fields', 'velocity',
     'Pattern', 'SINGULAR_TOLERANCE', 'validate_configuration',
     'Crossing', 'Plan', 'Samples', 'GOAL_TOLERANCE', 'MODES', 'plan', 'select_chart', 'Segment',
 ]

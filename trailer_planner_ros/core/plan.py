@@ -76,6 +76,9 @@ class Plan:
         configuration from the goal.
     planning_time : float
         Wall time spent in :func:`plan`, s.
+    max_hitch_angle : float
+        Largest |θ_i − θ_{i−1}| along the plan, rad (continuous from the start's
+        hitches in [−π, π); π would be a fold).
     reason : str
         How the plan was composed (number of segments and why).
     """
@@ -91,6 +94,7 @@ class Plan:
     min_chart_margin: float
     predicted_final_error: float
     planning_time: float
+    max_hitch_angle: float
     reason: str
 
     @property
@@ -223,5 +227,6 @@ class Plan:
             'min_chart_margin': float(self.min_chart_margin),
             'predicted_final_error': float(self.predicted_final_error),
             'planning_time_s': float(self.planning_time),
+            'max_hitch_angle': float(self.max_hitch_angle),
             'reason': self.reason,
         }

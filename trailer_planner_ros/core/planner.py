@@ -50,7 +50,8 @@ from .quadrature import KRTrajectory, kr_trajectory
 from .segment import Segment, unit_effort
 from .solver import solve_minimal
 
-__all__ = ['plan', 'select_chart', 'MODES', 'GOAL_TOLERANCE']
+__all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
+           'GOAL_TOLERANCE']
 
 #: Planning modes.
 MODES = ('gentle', 'minimal')
@@ -128,19 +129,44 @@ def select_chart(za: np.ndarray, zb: np.ndarray) -> Chart | None:
 
 
 def _joint_score(za: np.ndarray, zb: np.ndarray, pattern: Pattern, joint: int) -> float:
-    """min(margin of za, margin of zb) at ``joint`` in the chart of ``pattern`` at za."""
+    """min(margin of za, margin of zb) at ``joint`` in the chart of ``pattern`` at za.
+
+    0 when the chart does not contain both, or when going from za to zb inside the
+    chart's sheet would fold the hitch (carry θ_j − θ_{j−1} through ±π).
+    """
     try:
         chart = Chart(za, pattern)
     except ChartDomainError:
         return 0.0
     margins = chart.margins(np.stack([za, zb]))
-    return float(min(margins[0, joint], margins[1, joint]))
+    score = float(min(margins[0, joint], margins[1, joint]))
+    if score <= 0.0 or joint == 0:
+        return max(score, 0.0)
+    representative = chart.psi(chart.phi(zb, check=False))
+    start_hitch = float(za[joint + 2] - za[joint + 1])
+    end = float(_wrap(start_hitch)) + float(representative[joint + 2] - representative[joint + 1]
+                                            - start_hitch)
+    return score if abs(end) < math.pi else 0.0
+
+
+def max_hitch(zeta: np.ndarray, reference: np.ndarray) -> float:
+    """Largest |θ_i − θ_{i−1}| along a continuous path, measured from ``reference``.
+
+    The path's hitch angles are continuous in the chart; they are shifted so that the
+    reference configuration's hitches lie in [−π, π). Reaching π means a fold.
+    """
+    if zeta.shape[-1] <= 3:
+        return 0.0
+    hitch = np.diff(zeta[:, 2:], axis=1)
+    ref = np.diff(reference[2:])
+    shifted = hitch - ref + _wrap(ref)
+    return float(np.max(np.abs(shifted)))
 
 
 # -- step 3: one segment ---------------------------------------------------------------------
 def _trajectory_quality(chart: Chart, trajectory: KRTrajectory) -> tuple[float, float]:
     """(unit effort, smallest margin on a grid) of a candidate trajectory."""
-    effort = unit_effort(chart, trajectory)
+    effort = unit_effort(chart, trajectory, tolerance=1e-4)
     zeta = chart.psi(trajectory(np.linspace(0.0, 1.0, 129)))
     margin = float(np.min(chart.margins(zeta)))
     return effort, margin
@@ -202,6 +228,7 @@ def _plan_in_chart(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: str,
     p, q = chart.phi(za), chart.phi(zb)
     try:
         trajectory, method = _single_segment(chart, p, q, mode, hitch_length, deadline)
+        _check_no_fold(chart, [trajectory], za)
         return [_Piece(chart, trajectory, 'single segment', method)]
     except UnreachableError as exc:
         why = str(exc)
@@ -212,12 +239,22 @@ def _plan_in_chart(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: str,
         try:
             first, m1 = _single_segment(chart, p, w, mode, hitch_length, deadline)
             second, m2 = _single_segment(chart, w, q, mode, hitch_length, deadline)
+            _check_no_fold(chart, [first, second], za)
         except UnreachableError:
             continue
         reason = f'via point in chart {chart.pattern} because one segment fails: {why}'
         return [_Piece(chart, first, reason, m1), _Piece(chart, second, reason, m2)]
     raise UnreachableError(f'no single segment or via point reaches the goal in chart '
                            f'{chart.pattern}: {why}')
+
+
+def _check_no_fold(chart: Chart, trajectories: list[KRTrajectory], za: np.ndarray) -> None:
+    """Raise UnreachableError when a planned path folds a hitch (|θ_i − θ_{i−1}| ≥ π)."""
+    s = np.linspace(0.0, 1.0, 257)
+    path = np.concatenate([chart.psi(t(s)) for t in trajectories])
+    if max_hitch(path, za) >= math.pi:
+        raise UnreachableError(f'the path in chart {chart.pattern} folds a hitch through '
+                               f'+-pi (trailer against the body in front)')
 
 
 # -- step 5: chains of charts ------------------------------------------------------------
@@ -388,8 +425,11 @@ def plan(start: Sequence[float], goal: Sequence[float], *, trailers: int | None 
     crossings = tuple(Crossing(j, ts) for seg in segments for j, ts in seg.singular_crossings())
     margin = min(seg.min_margin()[0] for seg in segments)
     effort = sum(seg.effort() for seg in segments)
+    path = np.concatenate([seg.configuration(np.linspace(seg.t_start, seg.t_end, 129))
+                           for seg in segments])
+    hitch = max_hitch(path, zs)
     return Plan(n, mode, length, zs.copy(), zg.copy(), tuple(segments), crossings, effort,
-                margin, error, time.perf_counter() - started, reason)
+                margin, error, time.perf_counter() - started, hitch, reason)
 
 
 # Keep PatternError importable from here for callers that catch planner errors by name.

@@ -124,13 +124,14 @@ def unit_commands(chart: Chart, trajectory: KRTrajectory, s: np.ndarray
     return zeta, v1, v2
 
 
-def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.0) -> float:
+def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.0,
+                tolerance: float = 1e-8) -> float:
     """∫_0^1 (ṽ1² + L² ṽ2²) ds of a KR trajectory in a chart (adaptive quadrature)."""
     def integrand(s: np.ndarray) -> np.ndarray:
         _, v1, v2 = unit_commands(chart, trajectory, s)
         return v1 ** 2 + (hitch_length * v2) ** 2
 
-    return adaptive_rule(integrand)[0]
+    return adaptive_rule(integrand, tolerance=tolerance, panels=32)[0]
 
 
 @dataclass(frozen=True, eq=False)
@@ -211,10 +212,14 @@ class Segment:
         return ((v1 / self.duration).reshape(shape),
                 (v2 * self.hitch_length / self.duration).reshape(shape))
 
-    def feedback_commands(self, t: float, zeta: np.ndarray) -> tuple[float, float]:
+    def feedback_commands(self, t: float, zeta: np.ndarray, check: bool = True
+                          ) -> tuple[float, float]:
         """Closed-loop commands at a measured configuration (paper §5, step iv).
 
         v1 = ν̂(ζ) u1(s) + η̂(ζ) u2(s), v2 = μ̂(ζ) u2(s), rescaled to physical time and L.
+
+        ``check=False`` skips the domain check (an integrator's trial stages may step
+        outside for a moment; its error control rejects such steps).
 
         Raises
         ------
@@ -224,7 +229,7 @@ class Segment:
         s = float(self.local_time(t))
         u1, u2 = self.trajectory.controls.evaluate(np.array([s]))
         v1, v2 = self.chart.commands(self.to_unit(np.asarray(zeta, dtype=float)),
-                                     float(u1[0]), float(u2[0]))
+                                     float(u1[0]), float(u2[0]), check=check)
         return float(v1) / self.duration, float(v2) * self.hitch_length / self.duration
 
     def unit_effort(self) -> float:
@@ -244,6 +249,9 @@ class Segment:
     def min_margin(self, samples: int = 257) -> tuple[float, float, int]:
         """Smallest chart margin along the segment, refined where it shrinks.
 
+        The margin is evaluated on a uniform grid, then twice more on a fine grid of
+        the two cells around the current minimum (a zoom by 1/64 each time).
+
         Returns
         -------
         margin : float
@@ -255,37 +263,23 @@ class Segment:
         margins = self.chart.margins(self.chart.psi(self.trajectory(s)))
         flat = int(np.argmin(margins))
         k, joint = divmod(flat, margins.shape[1])
-        # Refine around the grid minimum by golden-section search on that joint.
-        lo, hi = s[max(k - 1, 0)], s[min(k + 1, samples - 1)]
-
-        def margin_at(value: float) -> float:
-            return float(self.chart.margins(self.chart.psi(self.trajectory(
-                np.array([value]))))[0, joint])
-
         best_s, best = float(s[k]), float(margins[k, joint])
-        ratio = (math.sqrt(5.0) - 1.0) / 2.0
-        a, b = lo, hi
-        c, d = b - ratio * (b - a), a + ratio * (b - a)
-        fc, fd = margin_at(c), margin_at(d)
-        for _ in range(30):
-            if fc < fd:
-                b, d, fd = d, c, fc
-                c = b - ratio * (b - a)
-                fc = margin_at(c)
-            else:
-                a, c, fc = c, d, fd
-                d = a + ratio * (b - a)
-                fd = margin_at(d)
-        for value, m in ((c, fc), (d, fd)):
-            if m < best:
-                best_s, best = value, m
+        width = 1.0 / (samples - 1)
+        for _ in range(2):
+            grid = np.clip(np.linspace(best_s - width, best_s + width, 65), 0.0, 1.0)
+            local = self.chart.margins(self.chart.psi(self.trajectory(grid)))
+            flat = int(np.argmin(local))
+            k, joint_k = divmod(flat, local.shape[1])
+            if local[k, joint_k] < best:
+                best_s, best, joint = float(grid[k]), float(local[k, joint_k]), joint_k
+            width /= 32.0
         return best, best_s, joint
 
     def singular_crossings(self, samples: int = 401) -> list[tuple[int, float]]:
         """Joints i and times t where θ_i − θ_{i−1} crosses ±π/2 inside the segment.
 
-        Sign changes of cos(θ_i − θ_{i−1}) on a fine grid, refined by bisection to
-        1e-12 in s. Returns a list of (joint, physical time).
+        Sign changes of cos(θ_i − θ_{i−1}) on a fine grid, refined by a vectorised
+        Illinois iteration to 1e-13 in s (60 iterations at most). Returns a list of (joint, physical time).
         """
         n = self.chart.trailers
         if n == 0:
@@ -297,20 +291,28 @@ class Segment:
             return np.cos(np.diff(theta, axis=-1))
 
         g = cosines(s)
-        out = []
-        for joint in range(1, n + 1):
-            # A joint exactly on the locus at a segment end (|cos| at rounding level)
-            # touches it without crossing: such values count as zero, not as a sign.
-            col = np.where(np.abs(g[:, joint - 1]) < 1e-10, 0.0, g[:, joint - 1])
-            for k in np.flatnonzero(np.sign(col[:-1]) * np.sign(col[1:]) < 0):
-                a, b = s[k], s[k + 1]
-                ga = col[k]
-                for _ in range(45):
-                    mid = 0.5 * (a + b)
-                    gm = cosines(np.array([mid]))[0, joint - 1]
-                    if np.sign(gm) == np.sign(ga):
-                        a, ga = mid, gm
-                    else:
-                        b = mid
-                out.append((joint, self.t_start + 0.5 * (a + b) * self.duration))
+        # Brackets [s_k, s_{k+1}] with a sign change of cos(θ_i − θ_{i−1}); a joint
+        # exactly on the locus at a segment end (|cos| at rounding level) touches it
+        # without crossing, so such values count as zero, not as a sign.
+        g = np.where(np.abs(g) < 1e-10, 0.0, g)
+        ks, joints = np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)
+        if ks.size == 0:
+            return []
+        lo, hi = s[ks].copy(), s[ks + 1].copy()
+        g_lo = g[ks, joints].copy()
+        g_hi = g[ks + 1, joints].copy()
+        rows = np.arange(ks.size)
+        # Vectorised Illinois (modified regula falsi) on all brackets at once.
+        for _ in range(60):
+            mid = hi - g_hi * (hi - lo) / (g_hi - g_lo)
+            mid = np.where((mid <= lo) | (mid >= hi), 0.5 * (lo + hi), mid)
+            g_mid = cosines(mid)[rows, joints]
+            same = np.sign(g_mid) == np.sign(g_hi)
+            lo = np.where(same, lo, hi)
+            g_lo = np.where(same, 0.5 * g_lo, g_hi)
+            hi, g_hi = mid, g_mid
+            if np.all(np.abs(hi - lo) < 1e-13) or np.all(g_mid == 0.0):
+                break
+        out = [(int(j) + 1, self.t_start + float(t) * self.duration)
+               for j, t in zip(joints, hi)]
         return sorted(out, key=lambda item: item[1])

@@ -368,8 +368,8 @@ def _quadratic_roots(system: _System, row: int, a_p: np.ndarray,
 
 def solve_minimal(singular: SingularLike, p: Sequence[float], q: Sequence[float], *,
                   max_iterations: int = 40, time_limit: float = 0.5, seeds: int = 16,
-                  tolerance: float = TOLERANCE,
-                  abnormal_tolerance: float = 1e-9) -> list[KRSolution]:
+                  tolerance: float = TOLERANCE, abnormal_tolerance: float = 1e-9,
+                  max_solutions: int | None = None) -> list[KRSolution]:
     """Steer the KR system from p to q with the paper's minimal controls.
 
     u2 = b0 constant and u1 of degree n + 1 (nice-controls; for n = 2 the
@@ -395,6 +395,9 @@ def solve_minimal(singular: SingularLike, p: Sequence[float], q: Sequence[float]
         Accepted relative residual max_j |x_j(1) − q_j| / max(1, |p|∞, |q|∞).
     abnormal_tolerance : float
         |b0| ≤ abnormal_tolerance · max(1, |p|∞, |q|∞) counts as b0 = 0.
+    max_solutions : int, optional
+        Stop the numerical solve once this many distinct solutions are found
+        (default: try every starting point within the time limit).
 
     Returns
     -------
@@ -423,6 +426,8 @@ def solve_minimal(singular: SingularLike, p: Sequence[float], q: Sequence[float]
     time_limit = _check_positive_float(time_limit, 'time_limit')
     tolerance = _check_positive_float(tolerance, 'tolerance')
     abnormal_tolerance = _check_positive_float(abnormal_tolerance, 'abnormal_tolerance')
+    wanted = math.inf if max_solutions is None else _check_positive_int(max_solutions,
+                                                                        'max_solutions')
     deadline = time.perf_counter() + time_limit
     structure = _minimal_structure(flags)
 
@@ -454,7 +459,7 @@ def solve_minimal(singular: SingularLike, p: Sequence[float], q: Sequence[float]
         candidates = [(a, 'quadratic') for a in roots]
     else:
         return _solve_newton(system, a_p, null, jac0, res0, max_iterations, seeds,
-                             tolerance, deadline, b0)
+                             tolerance, deadline, b0, wanted)
 
     # Step 4 (closed forms): polish by at most 3 Newton steps and check.
     found: list[tuple[np.ndarray, float, int]] = []
@@ -492,7 +497,7 @@ def _deduplicate(found: list[tuple]) -> list[tuple]:
 
 def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.ndarray,
                   res0: np.ndarray, max_iterations: int, seeds: int, tolerance: float,
-                  deadline: float, b0: float) -> list[KRSolution]:
+                  deadline: float, b0: float, wanted: float) -> list[KRSolution]:
     """Newton's method from deterministic starting points on the linear equations' set."""
     # Starting points a = a_p + null @ s: s = 0 (minimum-norm solution of the linear
     # equations), the linearisation of the whole system at a = 0 projected onto the
@@ -522,6 +527,8 @@ def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.n
         best = min(best, rel)
         if rel <= tolerance:
             found.append((a, rel, its, index))
+            if len(_deduplicate(found)) >= wanted:
+                break
     if not found:
         timed_out = time.perf_counter() > deadline
         raise UnreachableError(
@@ -543,10 +550,12 @@ def project_to_endpoint(singular: SingularLike, p: Sequence[float], q: Sequence[
                         time_limit: float | None = None) -> PolynomialControls:
     """Correct controls by minimum-norm Gauss–Newton steps so that x(1) = q.
 
-    Each step δ minimises Σ_k w_k δ_k² subject to J δ = q − x(1), with J the exact
-    Jacobian of x(1) with respect to the stacked coefficients [u1, u2]
-    (:func:`.quadrature.endpoint_jacobian`); a step that does not decrease the
-    residual is halved (up to 8 times).
+    The undamped step δ minimises Σ_k w_k δ_k² subject to J δ = q − x(1), with J the
+    exact Jacobian of x(1) with respect to the stacked coefficients [u1, u2]
+    (:func:`.quadrature.endpoint_jacobian`). It is damped à la Levenberg–Marquardt
+    (minimise ‖J δ − (q − x(1))‖² + μ Σ_k w_k δ_k², μ adapted so that ‖x(1) − q‖₂
+    decreases at every step and → 0 near the solution), which keeps the correction
+    small where J is nearly singular.
 
     Parameters
     ----------
@@ -556,7 +565,7 @@ def project_to_endpoint(singular: SingularLike, p: Sequence[float], q: Sequence[
     controls : PolynomialControls
         Initial guess, u1 and u2 of any degrees with d1 + d2 + 2 ≥ N coefficients.
     max_iterations : int
-        Maximum number of Gauss–Newton steps.
+        Maximum number of accepted Gauss–Newton steps (Jacobian evaluations).
     tolerance : float
         Required relative residual max_j |x_j(1) − q_j| / max(1, |p|∞, |q|∞).
     weights : array_like, shape (d1 + d2 + 2,), optional
@@ -610,24 +619,35 @@ def project_to_endpoint(singular: SingularLike, p: Sequence[float], q: Sequence[
         res = x1 - goal
         return res, jac, float(np.max(np.abs(res)))
 
-    # Step 1: Gauss–Newton with the minimum-(weighted-)norm step of the
-    # under-determined linearisation, solved by least squares in the scaled
-    # variables δ̃ = √w δ.
+    # Step 1: Levenberg–Marquardt-damped minimum-norm Gauss–Newton. In the scaled
+    # variables δ̃ = √w δ the step minimises ‖J̃ δ̃ + F‖² + μ ‖δ̃‖² (a least-squares
+    # problem with the stacked matrix [J̃; √μ I]); μ → 0 gives the minimum-norm
+    # Gauss–Newton step (quadratic convergence), a larger μ a shorter, safer step
+    # when the linearisation is poor or J is nearly singular.
     res, jac, norm = evaluate(vec)
+    merit = float(res @ res)
+    eye = np.eye(controls.size)
+    mu = 1e-6 * float(np.sum((jac / root_w) ** 2))
     for _ in range(max_iterations):
         if norm <= tolerance * scale or time.perf_counter() > deadline:
             break
-        step = np.linalg.lstsq(jac / root_w, -res, rcond=None)[0] / root_w
-        lam = 1.0
-        for _ in range(8):
-            trial = vec + lam * step
+        scaled = jac / root_w
+        rhs = np.concatenate([-res, np.zeros(controls.size)])
+        accepted = False
+        for _ in range(40):
+            stacked = np.vstack([scaled, math.sqrt(mu) * eye])
+            step = np.linalg.lstsq(stacked, rhs, rcond=None)[0] / root_w
+            trial = vec + step
             tres, tjac, tnorm = evaluate(trial)
-            if tnorm < norm:
+            tmerit = float(tres @ tres)
+            if tmerit < merit:
+                accepted = True
                 break
-            lam *= 0.5
-        if not np.isfinite(tnorm):
+            mu = max(4.0 * mu, 1e-300)
+        if not accepted:
             break
-        vec, res, jac, norm = trial, tres, tjac, tnorm
+        vec, res, jac, norm, merit = trial, tres, tjac, tnorm, tmerit
+        mu /= 10.0
     rel = norm / scale
     if not rel <= tolerance:
         raise PlanningError(
