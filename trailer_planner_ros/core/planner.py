@@ -223,12 +223,13 @@ def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[n
 
 
 def _plan_in_chart(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: str,
-                   hitch_length: float, deadline: float) -> list[_Piece]:
+                   hitch_length: float, deadline: float, allow_fold: bool) -> list[_Piece]:
     """Segments from za to zb inside one chart: one if possible, else via points."""
     p, q = chart.phi(za), chart.phi(zb)
     try:
         trajectory, method = _single_segment(chart, p, q, mode, hitch_length, deadline)
-        _check_no_fold(chart, [trajectory], za)
+        if not allow_fold:
+            _check_no_fold(chart, [trajectory], za)
         return [_Piece(chart, trajectory, 'single segment', method)]
     except UnreachableError as exc:
         why = str(exc)
@@ -239,7 +240,8 @@ def _plan_in_chart(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: str,
         try:
             first, m1 = _single_segment(chart, p, w, mode, hitch_length, deadline)
             second, m2 = _single_segment(chart, w, q, mode, hitch_length, deadline)
-            _check_no_fold(chart, [first, second], za)
+            if not allow_fold:
+                _check_no_fold(chart, [first, second], za)
         except UnreachableError:
             continue
         reason = f'via point in chart {chart.pattern} because one segment fails: {why}'
@@ -276,12 +278,13 @@ def _way_points(za: np.ndarray, zb: np.ndarray, pieces: int) -> list[np.ndarray]
 
 
 def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
-               deadline: float, max_pieces: int) -> tuple[list[_Piece], str]:
+               deadline: float, max_pieces: int, allow_fold: bool
+               ) -> tuple[list[_Piece], str]:
     chart = select_chart(za, zb)
     why = 'no single chart contains both start and goal'
     if chart is not None:
         try:
-            pieces = _plan_in_chart(chart, za, zb, mode, hitch_length, deadline)
+            pieces = _plan_in_chart(chart, za, zb, mode, hitch_length, deadline, allow_fold)
             count = len(pieces)
             return pieces, (f'{count} segment{"s" if count > 1 else ""} in one chart '
                             f'{chart.pattern}')
@@ -298,7 +301,7 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
             pieces = []
             for c, a, b in zip(charts, points[:-1], points[1:]):
                 assert c is not None
-                pieces += _plan_in_chart(c, a, b, mode, hitch_length, deadline)
+                pieces += _plan_in_chart(c, a, b, mode, hitch_length, deadline, allow_fold)
         except UnreachableError:
             continue
         patterns = ' -> '.join(str(c.pattern) for c in charts)
@@ -312,7 +315,8 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
 def plan(start: Sequence[float], goal: Sequence[float], *, trailers: int | None = None,
          mode: str = 'gentle', duration: float | None = None,
          max_speed: float | None = None, max_yaw_rate: float | None = None,
-         hitch_length: float = 1.0, time_limit: float = 2.0, max_charts: int = 8) -> Plan:
+         hitch_length: float = 1.0, time_limit: float = 2.0, max_charts: int = 8,
+         allow_fold: bool = True) -> Plan:
     """Plan an exact motion of the n-trailer from ``start`` to ``goal``.
 
     Parameters
@@ -336,6 +340,11 @@ def plan(start: Sequence[float], goal: Sequence[float], *, trailers: int | None 
         Wall-time budget of the search in s (> 0).
     max_charts : int
         Most charts of a chain (≥ 2).
+    allow_fold : bool
+        Whether a path may carry a hitch angle through ±π (a physical fold; the
+        paper's own Figure 1 and 2 plans do). Charts are always chosen so that start
+        and goal are joined without a fold when possible; with ``False`` a path that
+        folds is rejected and via points or chains are tried instead.
 
     Returns
     -------
@@ -385,7 +394,8 @@ def plan(start: Sequence[float], goal: Sequence[float], *, trailers: int | None 
     if configuration_error(unit_start, unit_goal) == 0.0:
         raise UnreachableError('start and goal are the same configuration: nothing to plan '
                                '(a zero-length plan has no duration)')
-    pieces, reason = _plan_unit(unit_start, unit_goal, mode, length, deadline, max_charts)
+    pieces, reason = _plan_unit(unit_start, unit_goal, mode, length, deadline, max_charts,
+                                bool(allow_fold))
 
     # Step 6: time scaling.
     peaks = []

@@ -240,11 +240,27 @@ class Segment:
         """Physical effort ∫ (v1² + v2²) dt over the segment."""
         return self.unit_effort() / self.duration
 
-    def peak_unit_commands(self, samples: int = 257) -> tuple[float, float]:
-        """max |ṽ1| and max |L ṽ2| over the segment (unit time), on a fine grid."""
-        s = np.concatenate([np.linspace(0.0, 1.0, samples), gauss_nodes(32)[0]])
+    def peak_unit_commands(self, samples: int = 513) -> tuple[float, float]:
+        """max |ṽ1| and max |L ṽ2| over the segment (unit time).
+
+        A uniform grid, then three zooms (by 1/32) around each grid maximum.
+        """
+        s = np.linspace(0.0, 1.0, samples)
         _, v1, v2 = unit_commands(self.chart, self.trajectory, s)
-        return float(np.max(np.abs(v1))), float(np.max(np.abs(v2))) * self.hitch_length
+        peaks = []
+        for values, column in ((np.abs(v1), 0), (np.abs(v2), 1)):
+            k = int(np.argmax(values))
+            best_s, best = float(s[k]), float(values[k])
+            width = 1.0 / (samples - 1)
+            for _ in range(3):
+                grid = np.clip(np.linspace(best_s - width, best_s + width, 33), 0.0, 1.0)
+                local = np.abs(unit_commands(self.chart, self.trajectory, grid)[1 + column])
+                j = int(np.argmax(local))
+                if local[j] > best:
+                    best_s, best = float(grid[j]), float(local[j])
+                width /= 16.0
+            peaks.append(best)
+        return peaks[0], peaks[1] * self.hitch_length
 
     def min_margin(self, samples: int = 257) -> tuple[float, float, int]:
         """Smallest chart margin along the segment, refined where it shrinks.

@@ -1,0 +1,199 @@
+"""Tests of the exact planner (paper §4–5, issue 3): figures, chains, limits, errors."""
+
+import math
+
+import numpy as np
+import pytest
+
+from trailer_planner_ros.core import (Chart, ConfigurationError, UnreachableError, execute,
+                                      plan)
+from trailer_planner_ros.core.planner import configuration_error, select_chart
+from trailer_planner_ros.core.plan import Plan
+from trailer_planner_ros.core.quadrature import kr_trajectory
+from trailer_planner_ros.core.segment import Segment
+from trailer_planner_ros.core.solver import solve_minimal
+
+FIGURE_1 = ([0.0, 0.0, 0.0, 0.0, math.pi / 4], [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4])
+FIGURE_2 = ([0.0, 0.0, 0.0, -math.pi / 4, 0.0], [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4])
+FIGURES = {'figure1': FIGURE_1, 'figure2': FIGURE_2}
+
+
+def closed_loop_error(result: Plan, goal) -> float:
+    """Final error of the closed loop on the original equations (rtol = atol = 1e-12)."""
+    trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
+    return configuration_error(trajectory.final, np.asarray(goal, dtype=float))
+
+
+def single_segment_plan(chart, p, controls, goal):
+    """A one-segment Plan around given KR controls (to execute a chosen root)."""
+    trajectory = kr_trajectory(chart.pattern.singular, p, controls)
+    segment = Segment(chart, trajectory, 0.0, 1.0, 1.0, 'test', 'root')
+    start = chart.psi(p)
+    return Plan(2, 'minimal', 1.0, start, np.asarray(goal, float), (segment,), (), 0.0, 0.0,
+                0.0, 0.0, 0.0, 'test')
+
+
+@pytest.mark.parametrize('name', sorted(FIGURES))
+def test_paper_figures_minimal_both_roots_reach_goal_in_closed_loop(name):
+    start, goal = (np.array(v) for v in FIGURES[name])
+    chart = select_chart(start, goal)
+    assert str(chart.pattern) == 'tan,R,S'
+    p, q = chart.phi(start), chart.phi(goal)
+    solutions = solve_minimal(chart.pattern.singular, p, q)
+    assert [s.method for s in solutions] == ['quadratic-root-0', 'quadratic-root-1']
+    for solution in solutions:
+        result = single_segment_plan(chart, p, solution.controls, goal)
+        assert closed_loop_error(result, goal) <= 1e-8
+        # Every root's path crosses the singular locus θ2 − θ1 = ±π/2.
+        assert any(joint == 2 for joint, _ in result.segments[0].singular_crossings())
+
+
+@pytest.mark.parametrize('mode', ['minimal', 'gentle'])
+@pytest.mark.parametrize('name', sorted(FIGURES))
+def test_paper_figures_plan_and_closed_loop(name, mode):
+    start, goal = FIGURES[name]
+    result = plan(start, goal, mode=mode, duration=1.0)
+    assert result.predicted_final_error <= 1e-12
+    assert closed_loop_error(result, goal) <= 1e-8
+    assert result.singular_crossings and all(c.joint == 2 for c in result.singular_crossings)
+    assert 0.0 < result.min_chart_margin <= 1.0
+    assert len(result.segments) == 1 and result.segments[0].pattern == 'tan,R,S'
+
+
+@pytest.mark.parametrize('name', sorted(FIGURES))
+def test_gentle_is_gentler_than_minimal(name):
+    start, goal = FIGURES[name]
+    minimal = plan(start, goal, mode='minimal', duration=1.0)
+    gentle = plan(start, goal, mode='gentle', duration=1.0)
+    assert gentle.effort < minimal.effort
+    v1_g, _ = gentle.commands(np.linspace(0, 1, 2001))
+    v1_m, _ = minimal.commands(np.linspace(0, 1, 2001))
+    assert np.max(np.abs(v1_g)) < np.max(np.abs(v1_m))
+
+
+CHAIN_CASES = {
+    'theta0-0-to-pi-n1': ([0.0, 0.0, 0.0, 0.3], [1.0, 0.5, math.pi, math.pi + 0.2]),
+    'theta0-0-to-pi-n2': ([0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, math.pi, math.pi, math.pi]),
+    'hitch-minus2-to-2.5-n1': ([0.0, 0.0, 0.0, -2.0], [0.5, 0.0, 0.0, 2.5]),
+}
+
+
+@pytest.mark.parametrize('mode', ['minimal', 'gentle'])
+@pytest.mark.parametrize('name', sorted(CHAIN_CASES))
+def test_chains_of_charts(name, mode):
+    start, goal = (np.array(v) for v in CHAIN_CASES[name])
+    assert select_chart(start, goal) is None or 'hitch' in name
+    result = plan(start, goal, mode=mode, duration=1.0, time_limit=20.0)
+    assert result.reason.startswith('chain of')
+    assert len(result.segments) >= 2
+    assert len({seg.pattern for seg in result.segments}) >= 2
+    # Consecutive segments join continuously.
+    for a, b in zip(result.segments[:-1], result.segments[1:]):
+        assert a.t_end == pytest.approx(b.t_start)
+        assert configuration_error(a.configuration(a.t_end), b.configuration(b.t_start)) < 1e-9
+    assert closed_loop_error(result, goal) <= 1e-7
+    # The hitch never folds on the way (the chain goes through 0, not through ±π).
+    assert result.max_hitch_angle < math.pi
+
+
+def test_velocity_limits_choose_the_duration():
+    start, goal = FIGURE_2
+    result = plan(start, goal, mode='minimal', max_speed=1.0, max_yaw_rate=1.0)
+    t = np.linspace(0.0, result.duration, 20001)
+    v1, v2 = result.commands(t)
+    assert np.max(np.abs(v1)) <= 1.0 + 1e-6 and np.max(np.abs(v2)) <= 1.0 + 1e-6
+    # The smallest duration: one of the limits is reached.
+    assert max(np.max(np.abs(v1)), np.max(np.abs(v2))) >= 0.99
+    unit = plan(start, goal, mode='minimal', duration=1.0)
+    # Driftless: the same path, commands divided by T, effort divided by T.
+    assert result.effort == pytest.approx(unit.effort / result.duration, rel=1e-6)
+    assert np.allclose(result.configuration(0.5 * result.duration), unit.configuration(0.5),
+                       atol=1e-9)
+
+
+def test_duration_too_short_for_the_limits():
+    start, goal = FIGURE_2
+    with pytest.raises(UnreachableError, match=r'duration 1 s is too short for the velocity '
+                                               r'limits; it needs at least'):
+        plan(start, goal, mode='minimal', duration=1.0, max_speed=1.0, max_yaw_rate=1.0)
+
+
+def test_hitch_length_scales_positions_and_speed():
+    start, goal = np.array(FIGURE_2[0]), np.array(FIGURE_2[1])
+    scaled_start, scaled_goal = start.copy(), goal.copy()
+    scaled_start[:2] *= 2.0
+    scaled_goal[:2] *= 2.0
+    unit = plan(start, goal, mode='minimal', duration=1.0)
+    result = plan(scaled_start, scaled_goal, mode='minimal', duration=1.0, hitch_length=2.0)
+    z_unit, z = unit.configuration(0.3), result.configuration(0.3)
+    assert np.allclose(z[:2], 2.0 * z_unit[:2], atol=1e-9)
+    assert np.allclose(z[2:], z_unit[2:], atol=1e-9)
+    assert result.commands(0.3)[1] == pytest.approx(2.0 * unit.commands(0.3)[1])
+    assert closed_loop_error(result, scaled_goal) <= 1e-8
+
+
+def test_plan_object_api():
+    start, goal = FIGURE_1
+    result = plan(start, goal, mode='minimal', duration=2.0)
+    samples = result.sample(10.0)
+    assert samples.t[0] == 0.0 and samples.t[-1] == pytest.approx(2.0)
+    assert np.allclose(np.diff(samples.t), 0.1)
+    assert configuration_error(samples.configuration[0], np.array(start)) < 1e-12
+    assert configuration_error(samples.configuration[-1], np.array(goal)) < 1e-9
+    # Closed-loop commands at the planned configuration equal the open-loop ones.
+    for t in (0.1, 0.7, 1.9):
+        v_open = result.commands(t)
+        v_closed = result.feedback_commands(t, result.configuration(t))
+        assert np.allclose(v_open, v_closed, rtol=1e-9, atol=1e-9)
+    assert result.feedback_commands(2.5, result.configuration(2.0)) == (0.0, 0.0)
+    summary = result.to_dict()
+    for key in ('mode', 'duration', 'segments', 'singular_crossings', 'effort',
+                'min_chart_margin', 'predicted_final_error', 'planning_time_s'):
+        assert key in summary
+    assert summary['segments'][0]['pattern'] == 'tan,R,S'
+    assert isinstance(result.segments[0].chart, Chart)
+    with pytest.raises(ConfigurationError, match='sample rate must be a positive number'):
+        result.sample(0.0)
+
+
+@pytest.mark.parametrize('kwargs, error, match', [
+    (dict(start=[0, 0, 0, 0], goal=[0, 1, 0, 0, 0], duration=1.0), ConfigurationError,
+     'goal configuration must have 4 entries'),
+    (dict(start=[0, 0, math.nan, 0], goal=[0, 1, 0, 0], duration=1.0), ConfigurationError,
+     r'start configuration has non-finite entries at indices \[2\]'),
+    (dict(start=[0, 0, 0, 0], goal=[0, 1, 0, math.inf], duration=1.0), ConfigurationError,
+     'goal configuration has non-finite entries'),
+    (dict(start=[0, 0], goal=[0, 1], duration=1.0), ConfigurationError,
+     'at least 3 entries'),
+    (dict(start=[0, 0, 0, 0], goal=[0, 1, 0, 0], trailers=-1, duration=1.0),
+     ConfigurationError, 'number of trailers must be >= 0'),
+    (dict(start=[0, 0, 0, 0], goal=[0, 1, 0, 0], trailers=2, duration=1.0),
+     ConfigurationError, 'must have 5 entries'),
+    (dict(start=[0, 0, 0, 0], goal=[0, 1, 0, 0], duration=0.0), ConfigurationError,
+     'duration must be positive and finite'),
+    (dict(start=[0, 0, 0, 0], goal=[0, 1, 0, 0], duration=-1.0), ConfigurationError,
+     'duration must be positive and finite'),
+    (dict(start=[0, 0, 0, 0], goal=[0, 1, 0, 0]), ConfigurationError,
+     'give a duration, or both max_speed and max_yaw_rate'),
+    (dict(start=[0, 0, 0, 0], goal=[0, 1, 0, 0], duration=1.0, mode='fast'),
+     ConfigurationError, "mode must be 'gentle' or 'minimal'"),
+    (dict(start=[0, 0, 0, 0], goal=[0, 1, 0, 0], duration=1.0, hitch_length=0.0),
+     ConfigurationError, 'hitch_length must be positive'),
+    (dict(start=[0, 0, 0, 0], goal=[0, 0, 0, 0], duration=1.0), UnreachableError,
+     'start and goal are the same configuration'),
+    (dict(start=[0, 0, 0, 0], goal=[0, 1, 0, 0], duration=1.0, time_limit=0.0),
+     ConfigurationError, 'time_limit must be positive'),
+])
+def test_bad_inputs(kwargs, error, match):
+    args = dict(kwargs)
+    start, goal = args.pop('start'), args.pop('goal')
+    with pytest.raises(error, match=match):
+        plan(start, goal, **args)
+
+
+def test_time_limit_bounds_the_search():
+    # A hard case with a tiny budget fails with a precise reason instead of hanging.
+    start = [0.0, 0.0, 0.0, -2.0, -2.0]
+    goal = [0.5, 0.0, 0.0, 2.5, 2.5]
+    with pytest.raises(UnreachableError, match='time limit'):
+        plan(start, goal, mode='gentle', duration=1.0, time_limit=1e-3)
