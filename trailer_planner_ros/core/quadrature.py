@@ -102,6 +102,7 @@ class PolynomialControls:
     basis: str = BASIS
 
     def __post_init__(self) -> None:
+        """Validate the basis and freeze read-only copies of the coefficients."""
         if self.basis != BASIS:
             raise ConfigurationError(
                 f'control basis must be {BASIS!r} (shifted Chebyshev on [0, 1]), '
@@ -110,6 +111,7 @@ class PolynomialControls:
         object.__setattr__(self, 'u2', _coefficients(self.u2, 'u2'))
 
     def __eq__(self, other: object) -> bool:
+        """Return True for the same basis and exactly equal coefficients."""
         if not isinstance(other, PolynomialControls):
             return NotImplemented
         return (self.basis == other.basis and np.array_equal(self.u1, other.u1)
@@ -426,6 +428,7 @@ def validate_point(point: Sequence[float], flags: tuple[bool, ...],
     Returns
     -------
     numpy.ndarray, shape (N,), float64
+        A fresh copy.
 
     Raises
     ------
@@ -435,7 +438,7 @@ def validate_point(point: Sequence[float], flags: tuple[bool, ...],
         Length different from n + 3.
     """
     try:
-        arr = np.asarray(point, dtype=float)
+        arr = np.array(point, dtype=float)        # a copy: callers may freeze it
     except (TypeError, ValueError) as exc:
         raise ConfigurationError(f'{name} must be a sequence of numbers: {exc}') from None
     if arr.ndim != 1:

@@ -290,7 +290,7 @@ def _affine_solution(jac_lin: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, 
 
     Raises
     ------
-    PlanningError
+    UnreachableError
         When ``jac_lin`` is numerically rank-deficient.
     """
     r = jac_lin.shape[0]
@@ -300,11 +300,11 @@ def _affine_solution(jac_lin: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, 
     # hence its minimum-norm element and null space, is unchanged.
     row_scale = np.max(np.abs(jac_lin), axis=1)
     if not np.all(row_scale > 0.0):
-        raise PlanningError('a linear end-point equation does not depend on u1; '
-                            'cannot solve the minimal plan')
+        raise UnreachableError('a linear end-point equation does not depend on u1; '
+                               'cannot solve the minimal plan')
     u, sing, vt = np.linalg.svd(jac_lin / row_scale[:, None])
     if not sing[-1] > 1e-14 * sing[0]:
-        raise PlanningError(
+        raise UnreachableError(
             f'the linear end-point equations are numerically rank-deficient (singular '
             f'values {sing[0]:.3g} … {sing[-1]:.3g} after row scaling); cannot solve '
             f'the minimal plan')
@@ -410,12 +410,13 @@ def solve_minimal(singular: SingularLike, p: Sequence[float], q: Sequence[float]
     PatternError, ConfigurationError
         Malformed pattern, points or parameters.
     UnreachableError
-        Abnormal case b0 = 0 (message contains 'abnormal'), negative discriminant
-        of the quadratic ('discriminant'), or no converged Newton start
-        ('numerical solve failed').
-    PlanningError
-        Rank-deficient linear equations, or a closed-form solution that cannot be
-        brought within ``tolerance`` (rounding).
+        Abnormal case b0 = 0 (message contains 'abnormal'); negative discriminant
+        of the quadratic ('discriminant'); no converged Newton start ('numerical
+        solve failed'); numerically rank-deficient linear equations
+        ('rank-deficient'); or a closed-form solution whose controls are so large
+        that double precision cannot bring the residual within ``tolerance``
+        ('precision'). In the last two cases the minimal plan exists in exact
+        arithmetic but is useless in practice; a via point helps.
     """
     # Step 0: validate everything up front.
     flags = normalize_singular(singular)
@@ -473,9 +474,14 @@ def solve_minimal(singular: SingularLike, p: Sequence[float], q: Sequence[float]
         if rel <= tolerance:
             found.append((a, rel, its))
     if not found:
-        raise PlanningError(
-            f'closed-form minimal plan ({structure.method}) misses the goal by a relative '
-            f'residual {worst:.3g} > {tolerance:.3g} after polishing (rounding)')
+        # The closed form is right but double precision cannot certify it: with
+        # coefficients of size |a| the end point is only known to ≈ ε |a| |J|.
+        size = max(float(np.max(np.abs(a))) for a, _ in candidates)
+        raise UnreachableError(
+            f'precision: the closed-form minimal plan ({structure.method}) misses the goal '
+            f'by a relative residual {worst:.3g} > {tolerance:.3g} after polishing; its u1 '
+            f'coefficients reach {size:.3g}, too violent for double precision (|b0| = '
+            f'{abs(b0):.3g}); insert a via point')
     found = _deduplicate(found)
     out = []
     for k, (a, rel, its) in enumerate(found):
@@ -544,7 +550,7 @@ def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.n
 # ---------------------------------------------------------------------------
 
 def project_to_endpoint(singular: SingularLike, p: Sequence[float], q: Sequence[float],
-                        controls: PolynomialControls, *, max_iterations: int = 20,
+                        controls: PolynomialControls, *, max_iterations: int = 100,
                         tolerance: float = TOLERANCE,
                         weights: Sequence[float] | None = None,
                         time_limit: float | None = None) -> PolynomialControls:
@@ -565,7 +571,7 @@ def project_to_endpoint(singular: SingularLike, p: Sequence[float], q: Sequence[
     controls : PolynomialControls
         Initial guess, u1 and u2 of any degrees with d1 + d2 + 2 ≥ N coefficients.
     max_iterations : int
-        Maximum number of accepted Gauss–Newton steps (Jacobian evaluations).
+        Maximum number of trial steps (each one evaluation of x(1) and J).
     tolerance : float
         Required relative residual max_j |x_j(1) − q_j| / max(1, |p|∞, |q|∞).
     weights : array_like, shape (d1 + d2 + 2,), optional
@@ -623,34 +629,39 @@ def project_to_endpoint(singular: SingularLike, p: Sequence[float], q: Sequence[
     # variables δ̃ = √w δ the step minimises ‖J̃ δ̃ + F‖² + μ ‖δ̃‖² (a least-squares
     # problem with the stacked matrix [J̃; √μ I]); μ → 0 gives the minimum-norm
     # Gauss–Newton step (quadratic convergence), a larger μ a shorter, safer step
-    # when the linearisation is poor or J is nearly singular.
+    # where the linearisation is poor or J is nearly singular. μ follows Nielsen's
+    # rule from the gain ratio ρ = actual / predicted decrease of ‖F‖².
     res, jac, norm = evaluate(vec)
     merit = float(res @ res)
     eye = np.eye(controls.size)
-    mu = 1e-6 * float(np.sum((jac / root_w) ** 2))
+    mu = 1e-6 * float(np.max(np.sum((jac / root_w) ** 2, axis=0)))
+    growth = 2.0
     for _ in range(max_iterations):
         if norm <= tolerance * scale or time.perf_counter() > deadline:
             break
         scaled = jac / root_w
-        rhs = np.concatenate([-res, np.zeros(controls.size)])
-        accepted = False
-        for _ in range(40):
-            stacked = np.vstack([scaled, math.sqrt(mu) * eye])
-            step = np.linalg.lstsq(stacked, rhs, rcond=None)[0] / root_w
-            trial = vec + step
-            tres, tjac, tnorm = evaluate(trial)
-            tmerit = float(tres @ tres)
-            if tmerit < merit:
-                accepted = True
+        stacked = np.vstack([scaled, math.sqrt(mu) * eye])
+        step_s = np.linalg.lstsq(stacked, np.concatenate([-res, np.zeros(controls.size)]),
+                                 rcond=None)[0]
+        model = res + scaled @ step_s
+        predicted = merit - float(model @ model)
+        trial = vec + step_s / root_w
+        tres, tjac, tnorm = evaluate(trial)
+        tmerit = float(tres @ tres)
+        gain = (merit - tmerit) / predicted if predicted > 0.0 else -1.0
+        if gain > 0.0 and np.isfinite(tmerit):
+            vec, res, jac, norm, merit = trial, tres, tjac, tnorm, tmerit
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
+            growth = 2.0
+        else:
+            mu *= growth
+            growth *= 2.0
+            if not np.isfinite(mu) or mu > 1e300:
                 break
-            mu = max(4.0 * mu, 1e-300)
-        if not accepted:
-            break
-        vec, res, jac, norm, merit = trial, tres, tjac, tnorm, tmerit
-        mu /= 10.0
     rel = norm / scale
     if not rel <= tolerance:
         raise PlanningError(
             f'end-point projection did not converge: relative residual {rel:.3g} > '
-            f'{tolerance:.3g} after at most {max_iterations} Gauss-Newton steps')
+            f'{tolerance:.3g} after at most {max_iterations} Gauss-Newton steps (the end-point '
+            f'map may be nearly singular at these controls)')
     return PolynomialControls(vec[:d1 + 1], vec[d1 + 1:])
