@@ -207,18 +207,24 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
 
 
 def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
-    """Intermediate KR points tried in order: shifts of the u2-coordinate, then seeded."""
+    """Intermediate KR points tried in order (deterministic).
+
+    First the midpoint shifted along the u2-coordinate (so that both halves have
+    b0 ≠ 0 and opposite signs, which reverses the reachability condition of the second
+    half), then seeded random points around the midpoint at three spreads.
+    """
     j = u2_coordinate(flags)
     span = max(1.0, float(np.max(np.abs(q - p))))
     mid = 0.5 * (p + q)
     out = []
-    for factor in (0.5, -0.5, 1.0, -1.0):
+    for factor in (0.5, -0.5, 1.0, -1.0, 2.0, -2.0):
         w = mid.copy()
         w[j] += factor * span
         out.append(w)
     rng = np.random.default_rng(7)
-    for _ in range(8):
-        out.append(mid + rng.normal(scale=0.5 * span, size=p.size))
+    for spread in (0.5, 1.0, 2.0):
+        for _ in range(6):
+            out.append(mid + rng.normal(scale=spread * span, size=p.size))
     return out
 
 

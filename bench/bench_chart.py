@@ -1,0 +1,85 @@
+"""Benchmark of the Kumpera–Ruiz chart (issue 2): construction and evaluation times.
+
+Run: ``python bench/bench_chart.py``. Construction is timed on a fresh cache for each
+(n, pattern) — the first use, which is what a planner pays once per pattern — for the
+main evaluation function (φ, ν, η, μ, ψ) and separately for the lazily built exact
+derivatives (Jacobian Dφ and ∂(ν, η, μ)/∂ζ, used by the tests and the gentle mode).
+Evaluation: φ + feedback at one point and at 10⁴ points, ψ likewise (medians).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import time
+import timeit
+
+import numpy as np
+
+from trailer_planner_ros.core import Chart, Pattern
+from trailer_planner_ros.core.chart import chart_functions
+
+
+def alternating(n: int) -> Pattern:
+    """The pattern R, S, R, S, … (singular joints every other one)."""
+    return Pattern('tan', tuple(i % 2 == 1 for i in range(n)))
+
+
+def base_point(pattern: Pattern) -> np.ndarray:
+    """A base point whose paper pattern is ``pattern``."""
+    hitches = [math.pi / 2 if s else 0.3 for s in pattern.singular]
+    return np.array([0.1, -0.2, 0.2] + list(0.2 + np.cumsum(hitches)))
+
+
+def median_time(function, number: int, repeat: int = 7) -> float:
+    """Median over ``repeat`` runs of the mean time of ``number`` calls, in s."""
+    return float(np.median(timeit.repeat(function, number=number, repeat=repeat)) / number)
+
+
+def main() -> None:
+    """Print the construction and evaluation tables."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument('--max-trailers', type=int, default=8)
+    parser.add_argument('--derivatives-up-to', type=int, default=6,
+                        help='largest n whose exact derivatives are built (slow beyond 6)')
+    args = parser.parse_args()
+    print(f'machine: {platform.machine()}, {platform.processor() or "cpu"}, '
+          f'python {platform.python_version()}, numpy {np.__version__}')
+    print('\n| n | pattern | graph nodes | construction (first use) | derivatives |')
+    print('|---|---|---|---|---|')
+    for n in range(1, args.max_trailers + 1):
+        pattern = alternating(n)
+        chart_functions.cache_clear()
+        started = time.perf_counter()
+        functions = chart_functions(pattern)
+        Chart(base_point(pattern), pattern)
+        build = time.perf_counter() - started
+        if n <= args.derivatives_up_to:
+            started = time.perf_counter()
+            functions.theta_derivatives()
+            derivs = f'{time.perf_counter() - started:.3f} s'
+        else:
+            derivs = 'not built'
+        print(f'| {n} | {pattern} | {functions.graph_size} | {build:.3f} s | {derivs} |')
+    print('\n| n | pattern | φ+feedback, 1 point | φ+feedback, 10⁴ points | ψ, 1 point | '
+          'ψ, 10⁴ points |')
+    print('|---|---|---|---|---|---|')
+    rng = np.random.default_rng(0)
+    for n in (2, 5):
+        pattern = alternating(n)
+        chart = Chart(base_point(pattern), pattern)
+        z = chart.base + 0.01
+        x = chart.phi(z)
+        batch = chart.psi(chart.phi(z) + rng.normal(scale=0.1, size=(10_000, n + 3)))
+        xs = chart.phi(batch)
+        one = median_time(lambda: chart.phi_and_feedback(z), 2000)
+        many = median_time(lambda: chart.phi_and_feedback(batch), 5)
+        psi_one = median_time(lambda: chart.psi(x), 2000)
+        psi_many = median_time(lambda: chart.psi(xs), 5)
+        print(f'| {n} | {pattern} | {one * 1e6:.1f} µs | {many * 1e3:.2f} ms | '
+              f'{psi_one * 1e6:.1f} µs | {psi_many * 1e3:.2f} ms |')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,78 @@
+"""Benchmark of the planner (issue 3): planning time per n and mode, success and segments.
+
+Run: ``python bench/bench_planner.py [--cases K]``. Cases are seeded random start/goal
+pairs: ξ in [−1, 1]², θ0 in [−1, 1], hitch angles in [−2, 2], every fourth case with a
+joint exactly on the singular locus at the start or the goal; T = 1 s, L = 1 m. The
+planning time is what :func:`plan` reports (chart + solve + domain check + crossings +
+summary) plus sampling at 100 Hz, measured on the successful cases; each case is planned
+once to warm the caches, then timed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import time
+import warnings
+
+import numpy as np
+
+from trailer_planner_ros.core import TrailerPlannerError, plan
+
+
+def random_case(rng: np.random.Generator, n: int, singular: bool) -> tuple:
+    """A random start/goal pair; with ``singular`` one joint is at ±π/2 at one end."""
+    def configuration(on_locus: int | None) -> np.ndarray:
+        xy = rng.uniform(-1.0, 1.0, 2)
+        theta0 = rng.uniform(-1.0, 1.0)
+        hitch = rng.uniform(-2.0, 2.0, n)
+        if on_locus is not None:
+            hitch[on_locus] = rng.choice([-1.0, 1.0]) * math.pi / 2
+        return np.concatenate([xy, [theta0], theta0 + np.cumsum(hitch)])
+
+    joint = int(rng.integers(n)) if singular and n > 0 else None
+    at_start = bool(rng.integers(2))
+    start = configuration(joint if at_start else None)
+    goal = configuration(None if at_start else joint)
+    return start, goal
+
+
+def main() -> None:
+    """Print planning-time and success tables."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument('--cases', type=int, default=20, help='cases per n and mode')
+    parser.add_argument('--max-trailers', type=int, default=5)
+    parser.add_argument('--modes', default='minimal,gentle')
+    args = parser.parse_args()
+    warnings.filterwarnings('ignore')
+    print(f'machine: {platform.machine()}, python {platform.python_version()}, '
+          f'{args.cases} cases per row, T = 1 s')
+    print('\n| mode | n | success | median time | p95 time | segments (median, max) |')
+    print('|---|---|---|---|---|---|')
+    for mode in args.modes.split(','):
+        for n in range(1, args.max_trailers + 1):
+            rng = np.random.default_rng(1000 + n)
+            times, segments, ok = [], [], 0
+            for k in range(args.cases):
+                start, goal = random_case(rng, n, k % 4 == 0)
+                try:
+                    plan(start, goal, mode=mode, duration=1.0, time_limit=10.0)
+                    started = time.perf_counter()
+                    result = plan(start, goal, mode=mode, duration=1.0, time_limit=10.0)
+                    result.sample(100.0)
+                    times.append(time.perf_counter() - started)
+                    segments.append(len(result.segments))
+                    ok += 1
+                except TrailerPlannerError:
+                    continue
+            if times:
+                print(f'| {mode} | {n} | {ok}/{args.cases} | {1e3 * np.median(times):.1f} ms | '
+                      f'{1e3 * np.percentile(times, 95):.1f} ms | '
+                      f'{int(np.median(segments))}, {max(segments)} |', flush=True)
+            else:
+                print(f'| {mode} | {n} | 0/{args.cases} | – | – | – |', flush=True)
+
+
+if __name__ == '__main__':
+    main()
