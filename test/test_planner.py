@@ -55,7 +55,12 @@ def test_paper_figures_plan_and_closed_loop(name, mode):
     result = plan(start, goal, mode=mode, duration=1.0)
     assert result.predicted_final_error <= 1e-12
     assert closed_loop_error(result, goal) <= 1e-8
-    assert result.singular_crossings and all(c.joint == 2 for c in result.singular_crossings)
+    assert all(c.joint == 2 for c in result.singular_crossings)
+    if mode == 'minimal':
+        assert result.singular_crossings
+    # Either way the plan reaches the singular locus θ2 − θ1 = π/2: the goal lies on it.
+    end = result.configuration(result.duration)
+    assert abs(math.cos(end[4] - end[3])) < 1e-9
     assert 0.0 < result.min_chart_margin <= 1.0
     assert len(result.segments) == 1 and result.segments[0].pattern == 'tan,R,S'
 

@@ -186,7 +186,10 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     candidates = []
     for solution in solutions:
         trajectory = kr_trajectory(flags, p, solution.controls)
-        effort, margin = _trajectory_quality(chart, trajectory)
+        try:
+            effort, margin = _trajectory_quality(chart, trajectory)
+        except (ConfigurationError, np.linalg.LinAlgError):
+            continue  # the path overflows somewhere: not a usable candidate
         if np.isfinite(effort) and margin >= _MARGIN_FLOOR:
             candidates.append((effort, trajectory, solution.method))
     if mode == 'minimal':
@@ -198,8 +201,12 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
                 f'(margin < {_MARGIN_FLOOR:g})')
         effort, trajectory, method = min(candidates, key=lambda item: item[0])
         return trajectory, method
-    result = gentle_controls(chart, p, q, [t.controls for _, t, _ in candidates],
-                             hitch_length=hitch_length, deadline=deadline)
+    try:
+        result = gentle_controls(chart, p, q, [t.controls for _, t, _ in candidates],
+                                 hitch_length=hitch_length, deadline=deadline)
+    except (ConfigurationError, np.linalg.LinAlgError) as exc:
+        raise UnreachableError(f'gentle plan in chart {chart.pattern} failed numerically: '
+                               f'{exc}') from None
     if result is None:
         reason = str(minimal_error) if minimal_error else 'no exact seed converged'
         raise UnreachableError(f'gentle plan in chart {chart.pattern} failed: {reason}')
@@ -230,7 +237,21 @@ def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[n
 
 def _plan_in_chart(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: str,
                    hitch_length: float, deadline: float, allow_fold: bool) -> list[_Piece]:
-    """Segments from za to zb inside one chart: one if possible, else via points."""
+    """Segments from za to zb inside one chart: one if possible, else via points.
+
+    The inputs are already validated, so a :class:`ConfigurationError` raised inside
+    (a KR path that overflows to a non-finite configuration) means this chart failed.
+    """
+    try:
+        return _plan_in_chart_checked(chart, za, zb, mode, hitch_length, deadline, allow_fold)
+    except (ConfigurationError, np.linalg.LinAlgError) as exc:
+        raise UnreachableError(f'planning in chart {chart.pattern} failed numerically: '
+                               f'{exc}') from None
+
+
+def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: str,
+                           hitch_length: float, deadline: float, allow_fold: bool
+                           ) -> list[_Piece]:
     p, q = chart.phi(za), chart.phi(zb)
     try:
         trajectory, method = _single_segment(chart, p, q, mode, hitch_length, deadline)
