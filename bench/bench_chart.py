@@ -22,18 +22,18 @@ from trailer_planner_ros.core.chart import chart_functions
 
 
 def alternating(n: int) -> Pattern:
-    """The pattern R, S, R, S, … (singular joints every other one)."""
+    """Return the pattern R, S, R, S, … (singular joints every other one)."""
     return Pattern('tan', tuple(i % 2 == 1 for i in range(n)))
 
 
 def base_point(pattern: Pattern) -> np.ndarray:
-    """A base point whose paper pattern is ``pattern``."""
+    """Return a base point whose paper pattern is ``pattern``."""
     hitches = [math.pi / 2 if s else 0.3 for s in pattern.singular]
     return np.array([0.1, -0.2, 0.2] + list(0.2 + np.cumsum(hitches)))
 
 
 def median_time(function, number: int, repeat: int = 7) -> float:
-    """Median over ``repeat`` runs of the mean time of ``number`` calls, in s."""
+    """Return the median over ``repeat`` runs of the mean time of ``number`` calls, in s."""
     return float(np.median(timeit.repeat(function, number=number, repeat=repeat)) / number)
 
 

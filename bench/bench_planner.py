@@ -22,7 +22,7 @@ from trailer_planner_ros.core import TrailerPlannerError, plan
 
 
 def random_case(rng: np.random.Generator, n: int, singular: bool) -> tuple:
-    """A random start/goal pair; with ``singular`` one joint is at ±π/2 at one end."""
+    """Draw a random start/goal pair; with ``singular`` one joint is at ±π/2 at one end."""
     def configuration(on_locus: int | None) -> np.ndarray:
         xy = rng.uniform(-1.0, 1.0, 2)
         theta0 = rng.uniform(-1.0, 1.0)

@@ -22,7 +22,7 @@ def _cell(text: object) -> str:
 
 
 def render(document: dict) -> str:
-    """Markdown tables of every node's topics, services and parameters."""
+    """Render markdown tables of every node's topics, services and parameters."""
     lines: list[str] = []
     for node in document['nodes']:
         lines.append(f"#### `{node['name']}` (`ros2 run trailer_planner_ros "
@@ -61,13 +61,13 @@ def render(document: dict) -> str:
 
 
 def rendered_block() -> str:
-    """The README block (markers included) for the current msg_schemas/."""
+    """Return the README block (markers included) for the current msg_schemas/."""
     document = json.loads((ROOT / 'msg_schemas' / 'interfaces.json').read_text())
     return f'{BEGIN}\n{render(document)}{END}'
 
 
 def readme_block(text: str) -> str:
-    """The block currently in a README text (markers included), or ''."""
+    """Return the block currently in a README text (markers included), or ''."""
     if BEGIN not in text or END not in text:
         return ''
     start = text.index(BEGIN)

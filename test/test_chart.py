@@ -11,7 +11,6 @@ from trailer_planner_ros.core import (Chart, ChartDomainError, ConfigurationErro
                                       PatternError, chart_functions, universal_configuration,
                                       vector_fields)
 from trailer_planner_ros.core.expr import Derivation, Graph, compile_graph
-from trailer_planner_ros.core.kumpera_ruiz import kr_fields
 
 CASES = [(branch, flags) for n in range(0, 6)
          for flags in itertools.product([False, True], repeat=n)
@@ -24,7 +23,7 @@ def case_id(case):
 
 
 def base_point(rng, branch, flags):
-    """A random base point whose paper pattern is (branch, flags)."""
+    """Draw a random base point whose paper pattern is (branch, flags)."""
     theta0 = rng.uniform(-1.0, 1.0) + (0.0 if branch == 'tan' else math.pi / 2)
     if branch == 'cot':
         theta0 = math.pi / 2 * rng.choice([-1, 1]) + 2 * math.pi * rng.integers(-1, 2)
@@ -35,7 +34,7 @@ def base_point(rng, branch, flags):
 
 
 def domain_points(rng, chart, count=50, spread=0.25):
-    """At least ``count`` random configurations inside ``chart`` near its base point."""
+    """Draw at least ``count`` random configurations inside ``chart`` near its base point."""
     points = []
     while sum(len(p) for p in points) < count:
         z = chart.base + rng.uniform(-spread, spread, size=(4 * count, chart.dimension))
@@ -111,7 +110,7 @@ def test_psi_inverts_phi(case):
 
 
 def paper_two_trailer(zeta):
-    """The explicit two-trailer chart (two-trailer-transformation)."""
+    """Evaluate the explicit two-trailer chart (two-trailer-transformation)."""
     xi1, xi2, t0, t1, t2 = zeta
     a, b = t1 - t0, t2 - t1
     x5 = (math.cos(t0) ** 4 * math.cos(a) * math.cos(b)) / (
@@ -144,7 +143,7 @@ def test_two_trailer_singular_locus_matches_paper(sign):
 
 
 def trailer_field_graph(graph, n):
-    """τ1^n, τ2^n as graph nodes over the atoms (components 0..n+2)."""
+    """Build τ1^n, τ2^n as graph nodes over the atoms (components 0..n+2)."""
     tau1 = [graph.zero] * (n + 3)
     tau1[n + 2] = graph.one
     tau2 = [graph.zero] * (n + 3)
@@ -171,7 +170,7 @@ def partial_theta(graph, n, k):
 
 @pytest.mark.parametrize('n', range(0, 4))
 def test_derived_flag_is_goursat(n):
-    """dim D^(i) = i + 2 for i = 0..n + 1 at random points (exact symbolic brackets)."""
+    """Check dim D^(i) = i + 2 for i = 0..n + 1 at random points (exact symbolic brackets)."""
     graph = Graph()
     atoms = ['S0', 'C0'] + [f's{i}' for i in range(1, n + 1)] + [f'c{i}' for i in range(1, n + 1)]
     for a in atoms:

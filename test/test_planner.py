@@ -19,13 +19,13 @@ FIGURES = {'figure1': FIGURE_1, 'figure2': FIGURE_2}
 
 
 def closed_loop_error(result: Plan, goal) -> float:
-    """Final error of the closed loop on the original equations (rtol = atol = 1e-12)."""
+    """Return the closed-loop final error on the original equations (rtol = atol = 1e-12)."""
     trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
     return configuration_error(trajectory.final, np.asarray(goal, dtype=float))
 
 
 def single_segment_plan(chart, p, controls, goal):
-    """A one-segment Plan around given KR controls (to execute a chosen root)."""
+    """Build a one-segment Plan around given KR controls (to execute a chosen root)."""
     trajectory = kr_trajectory(chart.pattern.singular, p, controls)
     segment = Segment(chart, trajectory, 0.0, 1.0, 1.0, 'test', 'root')
     start = chart.psi(p)

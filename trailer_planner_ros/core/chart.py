@@ -50,6 +50,7 @@ import time
 from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import ChartDomainError, ConfigurationError, PatternError
 from .expr import Derivation, Graph, compile_graph, compile_source, emit_assignments, reachable
@@ -103,7 +104,7 @@ class ChartFunctions:
 
     @property
     def trailers(self) -> int:
-        """Number of trailers n."""
+        """Return the number of trailers n."""
         return self.pattern.trailers
 
     def core(self, atoms: Sequence) -> tuple:
@@ -115,7 +116,7 @@ class ChartFunctions:
         return self._psi(x, sheets, trig)  # type: ignore[operator]
 
     def theta_derivatives(self) -> object:
-        """Compiled ∂/∂θ_j of x3..x_{n+3} and of (ν_n, η_n, μ_n), j = 0..n (built lazily).
+        """Return the compiled ∂/∂θ_j, j = 0..n, of x3..x_{n+3} and of ν_n, η_n, μ_n (lazily).
 
         Returns a function of the atoms giving a flat tuple, row-major over the
         n + 1 + 3 functions and the n + 1 angles.
@@ -137,7 +138,7 @@ def _atom_names(n: int) -> list[str]:
 
 
 def _partial_theta(graph: Graph, n: int, k: int) -> Derivation:
-    """The derivation ∂/∂θ_k on the atoms (θ_k enters s_k, c_k and s_{k+1}, c_{k+1})."""
+    """Build the derivation ∂/∂θ_k on the atoms (θ_k enters s_k, c_k and s_{k+1}, c_{k+1})."""
     on_atoms: dict[str, int] = {}
     if k == 0:
         on_atoms['S0'] = graph.atom('C0')
@@ -153,7 +154,7 @@ def _partial_theta(graph: Graph, n: int, k: int) -> Derivation:
 
 def _tau2_derivation(graph: Graph, n: int, level: int,
                      partials: list[Derivation]) -> Derivation:
-    """L_{τ2^level} on functions of θ0..θ_level (the ξ components act on nothing here).
+    """Build L_{τ2^level} on functions of θ0..θ_level (the ξ components act on nothing here).
 
     τ2^level has θ_k component s_{k+1} c_{k+2} … c_level for k < level and none on θ_level.
     """
@@ -327,7 +328,7 @@ class Chart:
     (any leading shape), and return matching shapes.
     """
 
-    def __init__(self, base: Sequence[float], pattern: Pattern | str | None = None) -> None:
+    def __init__(self, base: ArrayLike, pattern: Pattern | str | None = None) -> None:
         p = validate_configuration(base, name='chart base point')
         n = p.size - 3
         if pattern is None:
@@ -359,7 +360,7 @@ class Chart:
         return f'Chart(pattern={str(self.pattern)!r}, base={self.base.tolist()!r})'
 
     # -- evaluation helpers --------------------------------------------------------------
-    def _check(self, zeta: Sequence[float] | np.ndarray, name: str = 'configuration'
+    def _check(self, zeta: ArrayLike, name: str = 'configuration'
                ) -> np.ndarray:
         z = np.asarray(zeta, dtype=float)
         if z.ndim == 0 or z.shape[-1] != self.dimension:
@@ -374,9 +375,9 @@ class Chart:
         theta = z[..., 2:]
         if z.ndim == 1:
             th = [float(v) for v in theta]
-            hitch = [th[i] - th[i - 1] for i in range(1, len(th))]
-            return ([math.sin(th[0]), math.cos(th[0])] + [math.sin(h) for h in hitch]
-                    + [math.cos(h) for h in hitch])
+            hitches = [th[i] - th[i - 1] for i in range(1, len(th))]
+            return ([math.sin(th[0]), math.cos(th[0])] + [math.sin(h) for h in hitches]
+                    + [math.cos(h) for h in hitches])
         hitch = np.diff(theta, axis=-1)
         return ([np.sin(theta[..., 0]), np.cos(theta[..., 0])]
                 + [np.sin(hitch[..., k]) for k in range(self.trailers)]
@@ -392,7 +393,7 @@ class Chart:
                              for v in self._evaluate(z[None, :]))
 
     def _sheet_indices(self, p: np.ndarray) -> list[int]:
-        """Sheet index of θ0 and of every joint at the base point p."""
+        """Return the sheet index of θ0 and of every joint at the base point p."""
         theta = p[2:]
         if self.pattern.branch == 'tan':
             sheets = [math.floor(theta[0] / math.pi + 0.5)]
@@ -430,8 +431,8 @@ class Chart:
         return np.where(np.isfinite(margins), margins, -1.0)
 
     # -- public API -----------------------------------------------------------------------
-    def margins(self, zeta: Sequence[float] | np.ndarray) -> np.ndarray:
-        """Signed margin of every joint to the boundary of this chart.
+    def margins(self, zeta: ArrayLike) -> np.ndarray:
+        """Evaluate the signed margin of every joint to the boundary of this chart.
 
         Parameters
         ----------
@@ -446,14 +447,14 @@ class Chart:
         z = self._check(zeta)
         return self._margins_from(z, self._atoms(z), self._evaluate(z))
 
-    def min_margin(self, zeta: Sequence[float] | np.ndarray) -> JointMargin:
-        """Smallest margin over all joints (and all configurations of a batch)."""
+    def min_margin(self, zeta: ArrayLike) -> JointMargin:
+        """Return the smallest margin over all joints (and all configurations of a batch)."""
         m = self.margins(zeta).reshape(-1, self.trailers + 1)
         flat = int(np.argmin(m))
         return JointMargin(flat % (self.trailers + 1), float(m.reshape(-1)[flat]))
 
-    def contains(self, zeta: Sequence[float] | np.ndarray) -> np.ndarray | bool:
-        """Whether each configuration lies inside the chart (every margin positive)."""
+    def contains(self, zeta: ArrayLike) -> np.ndarray | bool:
+        """Tell whether each configuration lies inside the chart (every margin positive)."""
         inside = np.all(self.margins(zeta) > 0.0, axis=-1)
         return bool(inside) if np.ndim(inside) == 0 else inside
 
@@ -470,8 +471,8 @@ class Chart:
                 f'configuration is outside chart {self.pattern} at {_joint_name(joint)}'
                 f'{where}: margin {value:.3g}', joint=joint)
 
-    def phi(self, zeta: Sequence[float] | np.ndarray, check: bool = True) -> np.ndarray:
-        """KR coordinates x = φ(ζ).
+    def phi(self, zeta: ArrayLike, check: bool = True) -> np.ndarray:
+        """Evaluate the KR coordinates x = φ(ζ).
 
         Parameters
         ----------
@@ -499,9 +500,9 @@ class Chart:
         parts = [first, second] + [np.broadcast_to(v, z.shape[:-1]) for v in values[:n + 1]]
         return np.stack(parts, axis=-1)
 
-    def feedback(self, zeta: Sequence[float] | np.ndarray, check: bool = True
+    def feedback(self, zeta: ArrayLike, check: bool = True
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The feedback (ν_n, η_n, μ_n) with u1 = ν v1 + η v2, u2 = μ v2.
+        """Evaluate ν_n, η_n, μ_n of the feedback u1 = ν v1 + η v2, u2 = μ v2.
 
         Returns
         -------
@@ -516,9 +517,9 @@ class Chart:
         return (np.broadcast_to(nu, shape) * 1.0, np.broadcast_to(eta, shape) * 1.0,
                 np.broadcast_to(mu, shape) * 1.0)
 
-    def phi_and_feedback(self, zeta: Sequence[float] | np.ndarray, check: bool = True
+    def phi_and_feedback(self, zeta: ArrayLike, check: bool = True
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """φ(ζ) and (ν, η, μ) from one evaluation (the fast path of the planner)."""
+        """Evaluate φ(ζ) and (ν, η, μ) in one pass (the fast path of the planner)."""
         z = self._check(zeta)
         values = self._evaluate(z)
         if check:
@@ -527,22 +528,22 @@ class Chart:
         nu, eta, mu = (np.broadcast_to(v, shape) * 1.0 for v in values[-3:])
         return self._stack_x(z, values), nu, eta, mu
 
-    def inverse_feedback(self, zeta: Sequence[float] | np.ndarray, check: bool = True
+    def inverse_feedback(self, zeta: ArrayLike, check: bool = True
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(ν̂, η̂, μ̂) = (1/ν, −η/(μν), 1/μ) (inverse-feedback-transformation)."""
+        """Evaluate (ν̂, η̂, μ̂) = (1/ν, −η/(μν), 1/μ) (inverse-feedback-transformation)."""
         nu, eta, mu = self.feedback(zeta, check)
         return 1.0 / nu, -eta / (mu * nu), 1.0 / mu
 
-    def commands(self, zeta: Sequence[float] | np.ndarray, u1: float | np.ndarray,
+    def commands(self, zeta: ArrayLike, u1: float | np.ndarray,
                  u2: float | np.ndarray, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """Car commands v1 = ν̂ u1 + η̂ u2, v2 = μ̂ u2 for KR controls (u1, u2)."""
+        """Evaluate the car commands v1 = ν̂ u1 + η̂ u2, v2 = μ̂ u2 for KR controls (u1, u2)."""
         nu, eta, mu = self.feedback(zeta, check)
         v2 = np.asarray(u2) / mu
         v1 = (np.asarray(u1) - eta * v2) / nu
         return v1, v2
 
-    def psi(self, x: Sequence[float] | np.ndarray) -> np.ndarray:
-        """Inverse chart ζ = ψ(x) on this chart's sheets (closed form).
+    def psi(self, x: ArrayLike) -> np.ndarray:
+        """Evaluate the inverse chart ζ = ψ(x) on this chart's sheets (closed form).
 
         Parameters
         ----------
@@ -570,16 +571,16 @@ class Chart:
             out = self.functions.psi_raw(cols, self.sheets, _MathArrays)
         return np.stack(np.broadcast_arrays(*out), axis=-1)
 
-    def kappa(self, x: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The matching Kumpera–Ruiz normal form (κ1, κ2) at KR points x, shape (..., n + 3).
+    def kappa(self, x: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Evaluate the matching Kumpera–Ruiz normal form (κ1, κ2) at KR points x.
 
         Its prolongation sequence is the pattern's joints: R_0 at a regular joint, S at a
         singular one (ieee-regular-prolongation, ieee-singular-prolongation).
         """
         return kr_fields(self.pattern.singular, self._check(x, name='KR coordinates'))
 
-    def jacobian(self, zeta: Sequence[float] | np.ndarray, check: bool = True) -> np.ndarray:
-        """Exact Jacobian Dφ(ζ), shape (..., n + 3, n + 3) (row: x_k, column: ζ_j)."""
+    def jacobian(self, zeta: ArrayLike, check: bool = True) -> np.ndarray:
+        """Evaluate the exact Jacobian Dφ(ζ), shape (..., n + 3, n + 3) (row: x_k, column: ζ_j)."""
         z = self._check(zeta)
         if check:
             self._require_inside(z, self._atoms(z), self._evaluate(z))
@@ -593,13 +594,13 @@ class Chart:
         jac[..., 2:, 2:] = derivs[..., :n + 1, :]
         return jac
 
-    def feedback_gradient(self, zeta: Sequence[float] | np.ndarray) -> np.ndarray:
-        """Exact ∂(ν, η, μ)/∂ζ, shape (..., 3, n + 3) (zero in the ξ columns)."""
+    def feedback_gradient(self, zeta: ArrayLike) -> np.ndarray:
+        """Evaluate the exact ∂(ν, η, μ)/∂ζ, shape (..., 3, n + 3) (zero in the ξ columns)."""
         return self.jacobian_and_feedback_gradient(zeta)[1]
 
-    def jacobian_and_feedback_gradient(self, zeta: Sequence[float] | np.ndarray
+    def jacobian_and_feedback_gradient(self, zeta: ArrayLike
                                        ) -> tuple[np.ndarray, np.ndarray]:
-        """Dφ(ζ), shape (..., n + 3, n + 3), and ∂(ν, η, μ)/∂ζ, shape (..., 3, n + 3).
+        """Evaluate Dφ(ζ), shape (..., n + 3, n + 3), and ∂(ν, η, μ)/∂ζ, shape (..., 3, n + 3).
 
         One evaluation of the compiled derivatives; no domain check.
         """
@@ -632,8 +633,8 @@ def _joint_name(joint: int) -> str:
     return f'joint {joint} (theta_{joint} - theta_{joint - 1})'
 
 
-def universal_configuration(singular: Sequence[bool], y: Sequence[float]) -> np.ndarray:
-    """A trailer configuration p with φ(p) = y for a KR point y (universality theorem, §3).
+def universal_configuration(singular: Sequence[bool], y: ArrayLike) -> np.ndarray:
+    """Construct p with φ(p) = y for a KR point y (universality theorem, §3).
 
     Follows the proof of (ieee-thm-trailer-universal) with NOTES.md item 2: the axle at
     (y1, y2), θ0 = arctan y3; at a singular coordinate θ_i = θ_{i−1} + π/2, at a regular

@@ -51,10 +51,12 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
         if closed_loop:
             # The state entering a segment must lie in its chart.
             segment.chart.phi(segment.to_unit(z))
+
             def rhs(t: float, q: np.ndarray, seg=segment) -> np.ndarray:
                 v1, v2 = seg.feedback_commands(t, q, check=False)
                 return velocity(q, v1, v2, length)
         else:
+
             def rhs(t: float, q: np.ndarray, seg=segment) -> np.ndarray:
                 v1, v2 = seg.commands(np.array(t))
                 return velocity(q, float(v1), float(v2), length)

@@ -67,14 +67,14 @@ class Graph:
         return self._node(_CONST, (float(value),), 0)
 
     def atom(self, name: str) -> int:
-        """Return the node of a named atom (created on first use)."""
+        """Return the node of a named atom, created on first use."""
         if name not in self._atom_bit:
             self._atom_bit[name] = len(self.atom_names)
             self.atom_names.append(name)
         return self._node(_ATOM, (name,), 1 << self._atom_bit[name])
 
     def atom_mask(self, names: Iterable[str]) -> int:
-        """Bit mask of the given atoms (atoms not yet created are ignored)."""
+        """Return the bit mask of the given atoms (atoms not yet created are ignored)."""
         mask = 0
         for name in names:
             if name in self._atom_bit:
@@ -82,7 +82,7 @@ class Graph:
         return mask
 
     def value(self, node: int) -> float | None:
-        """The value of a constant node, or None."""
+        """Return the value of a constant node, or None."""
         return self.args[node][0] if self.kind[node] == _CONST else None
 
     def add(self, a: int, b: int) -> int:

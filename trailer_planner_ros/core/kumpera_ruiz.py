@@ -309,7 +309,7 @@ def _time_degrees(flags: tuple[bool, ...], d1: int, d2: int) -> tuple[int, ...]:
     deg = [0] * dim
     deg[-1] = d1 + 1
     for j in range(dim - 2, -1, -1):
-        deg[j] = 1 + d2 + sum(deg[i] for i in factors[j])
+        deg[j] = 1 + d2 + sum(deg[i] for i in factors[j] or ())
     return tuple(deg)
 
 
@@ -341,5 +341,5 @@ def _endpoint_u1_degrees(flags: tuple[bool, ...]) -> tuple[int, ...]:
     deg = [0] * dim
     deg[-1] = 1
     for j in range(dim - 2, -1, -1):
-        deg[j] = sum(deg[i] for i in factors[j])
+        deg[j] = sum(deg[i] for i in factors[j] or ())
     return tuple(deg)

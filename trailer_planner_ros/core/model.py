@@ -18,9 +18,10 @@ division by L above implements.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
 from .errors import ConfigurationError
@@ -107,7 +108,7 @@ class Trajectory:
         return self.zeta[-1]
 
 
-def simulate(zeta0: Sequence[float],
+def simulate(zeta0: ArrayLike,
              control: Callable[[float, np.ndarray], tuple[float, float]],
              duration: float, hitch_length: float = 1.0, rtol: float = 1e-10,
              atol: float = 1e-10, samples: int = 201, max_step: float = np.inf) -> Trajectory:
@@ -151,8 +152,8 @@ def simulate(zeta0: Sequence[float],
     return Trajectory(sol.t, sol.y.T.copy())
 
 
-def simulate_commands(zeta0: Sequence[float], times: Sequence[float], v1: Sequence[float],
-                      v2: Sequence[float], hitch_length: float = 1.0, rtol: float = 1e-10,
+def simulate_commands(zeta0: ArrayLike, times: ArrayLike, v1: ArrayLike,
+                      v2: ArrayLike, hitch_length: float = 1.0, rtol: float = 1e-10,
                       atol: float = 1e-10) -> Trajectory:
     """Integrate a stamped sequence of piecewise-constant commands (zero-order hold).
 

@@ -99,7 +99,7 @@ class Plan:
 
     @property
     def duration(self) -> float:
-        """Total duration T in s."""
+        """Return the total duration T in s."""
         return self.segments[-1].t_end
 
     def _times(self, t: Any) -> np.ndarray:
@@ -113,14 +113,14 @@ class Plan:
         return np.searchsorted(ends, times, side='right')
 
     def segment_at(self, t: float) -> Segment:
-        """The segment that is active at time t (s)."""
+        """Return the segment that is active at time t (s)."""
         return self.segments[int(self._segment_index(self._times(t)))]
 
     def _gather(self, t: Any, method: str, width: int | None) -> Any:
         times = self._times(t)
         flat = np.atleast_1d(times).reshape(-1)
         index = self._segment_index(flat)
-        results = None
+        results: Any = None
         for k, segment in enumerate(self.segments):
             mask = index == k
             if not np.any(mask):
@@ -142,19 +142,19 @@ class Plan:
         return results.reshape(shape + (width,))
 
     def configuration(self, t: Any) -> np.ndarray:
-        """Planned configuration ζ(t) = ψ(x(t)), shape t.shape + (n + 3,) (t in s, clipped)."""
+        """Evaluate ζ(t) = ψ(x(t)), shape t.shape + (n + 3,), at t in s (clipped to [0, T])."""
         return self._gather(t, 'configuration', self.trailers + 3)
 
     def kr_state(self, t: Any) -> np.ndarray:
-        """KR coordinates x(t) of the active segment's chart, shape t.shape + (n + 3,)."""
+        """Evaluate the KR coordinates x(t) in the active segment's chart, shape t.shape + (N,)."""
         return self._gather(t, 'kr_state', self.trailers + 3)
 
     def commands(self, t: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Open-loop car commands (v1 rad/s, v2 m/s) from the inverse feedback."""
+        """Evaluate the open-loop car commands, v1 in rad/s and v2 in m/s."""
         return self._gather(t, 'commands', None)
 
     def feedback_commands(self, t: float, zeta: Any) -> tuple[float, float]:
-        """Closed-loop commands at a measured configuration (paper §5, step iv).
+        """Evaluate closed-loop commands at a measured configuration (paper §5, step iv).
 
         Parameters
         ----------
@@ -202,7 +202,7 @@ class Plan:
         return Samples(t, self.configuration(t), v1, v2)
 
     def to_dict(self) -> dict:
-        """A JSON-able summary (see msg_schemas/ for its schema)."""
+        """Return a JSON-able summary (see msg_schemas/ for its schema)."""
         return {
             'trailers': self.trailers,
             'mode': self.mode,

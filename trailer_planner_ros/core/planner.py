@@ -35,9 +35,9 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .chart import Chart
 from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
@@ -92,14 +92,14 @@ def _wrap(angle: np.ndarray | float) -> np.ndarray | float:
 
 
 def configuration_error(a: np.ndarray, b: np.ndarray) -> float:
-    """Max-norm distance of two configurations: m for positions, rad mod 2π for angles."""
+    """Return the max-norm distance of two configurations (m, and rad mod 2π)."""
     return float(max(np.max(np.abs(a[:2] - b[:2])),
                      np.max(np.abs(_wrap(a[2:] - b[2:])))))
 
 
 # -- step 2: chart selection -----------------------------------------------------------------
 def select_chart(za: np.ndarray, zb: np.ndarray) -> Chart | None:
-    """A chart based at ``za`` that also contains ``zb``, or None.
+    """Return a chart based at ``za`` that also contains ``zb``, or None.
 
     The branch of θ0 and then the kind of every joint are chosen in turn; joint i's
     margin depends only on joints 0..i, so each choice is made on the truncated
@@ -129,7 +129,7 @@ def select_chart(za: np.ndarray, zb: np.ndarray) -> Chart | None:
 
 
 def _joint_score(za: np.ndarray, zb: np.ndarray, pattern: Pattern, joint: int) -> float:
-    """min(margin of za, margin of zb) at ``joint`` in the chart of ``pattern`` at za.
+    """Score min(margin of za, margin of zb) at ``joint`` in the chart of ``pattern`` at za.
 
     0 when the chart does not contain both, or when going from za to zb inside the
     chart's sheet would fold the hitch (carry θ_j − θ_{j−1} through ±π).
@@ -150,7 +150,7 @@ def _joint_score(za: np.ndarray, zb: np.ndarray, pattern: Pattern, joint: int) -
 
 
 def max_hitch(zeta: np.ndarray, reference: np.ndarray) -> float:
-    """Largest |θ_i − θ_{i−1}| along a continuous path, measured from ``reference``.
+    """Return the largest |θ_i − θ_{i−1}| along a continuous path, measured from ``reference``.
 
     The path's hitch angles are continuous in the chart; they are shifted so that the
     reference configuration's hitches lie in [−π, π). Reaching π means a fold.
@@ -165,7 +165,7 @@ def max_hitch(zeta: np.ndarray, reference: np.ndarray) -> float:
 
 # -- step 3: one segment ---------------------------------------------------------------------
 def _trajectory_quality(chart: Chart, trajectory: KRTrajectory) -> tuple[float, float]:
-    """(unit effort, smallest margin on a grid) of a candidate trajectory."""
+    """Return (unit effort, smallest margin on a grid) of a candidate trajectory."""
     effort = unit_effort(chart, trajectory, tolerance=1e-4)
     zeta = chart.psi(trajectory(np.linspace(0.0, 1.0, 129)))
     margin = float(np.min(chart.margins(zeta)))
@@ -174,9 +174,8 @@ def _trajectory_quality(chart: Chart, trajectory: KRTrajectory) -> tuple[float, 
 
 def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
                     hitch_length: float, deadline: float) -> tuple[KRTrajectory, str]:
-    """Controls of one segment from p to q in ``chart``; raises UnreachableError."""
+    """Find the controls of one segment from p to q in ``chart`` (or raise Unreachable)."""
     flags = chart.pattern.singular
-    n = len(flags)
     try:
         solutions = solve_minimal(flags, p, q, time_limit=max(1e-3, min(
             0.5, deadline - time.perf_counter())))
@@ -214,7 +213,7 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
 
 
 def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
-    """Intermediate KR points tried in order (deterministic).
+    """List the intermediate KR points to try, in order (deterministic).
 
     First the midpoint shifted along the u2-coordinate (so that both halves have
     b0 ≠ 0 and opposite signs, which reverses the reachability condition of the second
@@ -237,7 +236,7 @@ def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[n
 
 def _plan_in_chart(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: str,
                    hitch_length: float, deadline: float, allow_fold: bool) -> list[_Piece]:
-    """Segments from za to zb inside one chart: one if possible, else via points.
+    """Plan the segments from za to zb inside one chart: one if possible, else via points.
 
     The inputs are already validated, so a :class:`ConfigurationError` raised inside
     (a KR path that overflows to a non-finite configuration) means this chart failed.
@@ -331,7 +330,7 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                 pieces += _plan_in_chart(c, a, b, mode, hitch_length, deadline, allow_fold)
         except UnreachableError:
             continue
-        patterns = ' -> '.join(str(c.pattern) for c in charts)
+        patterns = ' -> '.join(str(c.pattern) for c in charts if c is not None)
         return pieces, (f'chain of {count} charts ({patterns}) because {why}; '
                         f'{len(pieces)} segments')
     raise UnreachableError(f'goal not reached within {max_pieces} charts and the time limit: '
@@ -339,7 +338,7 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
 
 
 # -- the entry point ------------------------------------------------------------------------
-def plan(start: Sequence[float], goal: Sequence[float], *, trailers: int | None = None,
+def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
          mode: str = 'gentle', duration: float | None = None,
          max_speed: float | None = None, max_yaw_rate: float | None = None,
          hitch_length: float = 1.0, time_limit: float = 2.0, max_charts: int = 8,

@@ -26,9 +26,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 from numpy.polynomial import chebyshev as cheb
 from numpy.polynomial import Chebyshev, Polynomial
 
@@ -57,7 +57,7 @@ BASIS = 'chebyshev'
 # Controls
 # ---------------------------------------------------------------------------
 
-def _coefficients(values: Sequence[float], name: str) -> np.ndarray:
+def _coefficients(values: ArrayLike, name: str) -> np.ndarray:
     """Return a read-only, finite, non-empty 1-D float copy of ``values``."""
     try:
         arr = np.array(values, dtype=float)
@@ -135,7 +135,7 @@ class PolynomialControls:
         return np.concatenate([self.u1, self.u2])
 
     @classmethod
-    def from_vector(cls, vector: Sequence[float], u1_degree: int) -> 'PolynomialControls':
+    def from_vector(cls, vector: ArrayLike, u1_degree: int) -> 'PolynomialControls':
         """Split a stacked vector [u1 coefficients, u2 coefficients].
 
         Parameters
@@ -152,7 +152,7 @@ class PolynomialControls:
         return cls(vec[:u1_degree + 1], vec[u1_degree + 1:])
 
     @classmethod
-    def from_monomial(cls, u1: Sequence[float], u2: Sequence[float]) -> 'PolynomialControls':
+    def from_monomial(cls, u1: ArrayLike, u2: ArrayLike) -> 'PolynomialControls':
         """Build controls from monomial coefficients u(t) = Σ_k c_k t^k.
 
         Parameters
@@ -291,7 +291,7 @@ class EndpointMap:
         self._quadratures: list[tuple[int, int]] = []       # (coordinate, slot)
         for j in range(self.dimension - 2, -1, -1):
             key: tuple[int, ...] = ()
-            for i in factors[j]:
+            for i in factors[j] or ():
                 new = key + (i,)
                 if new not in slots:
                     slots[new] = len(slots)
@@ -413,7 +413,7 @@ def _endpoint_map(flags: tuple[bool, ...], d1: int, d2: int) -> EndpointMap:
 # Public functions with validation
 # ---------------------------------------------------------------------------
 
-def validate_point(point: Sequence[float], flags: tuple[bool, ...],
+def validate_point(point: ArrayLike, flags: tuple[bool, ...],
                    name: str = 'p') -> np.ndarray:
     """Check and convert one point of KR coordinates.
 
@@ -515,11 +515,11 @@ class KRTrajectory:
         return kr_velocity(self.singular, self(t), u1, u2)
 
     def u1(self, t: np.ndarray) -> np.ndarray:
-        """Evaluate u1(t), shape of ``t``."""
+        """Evaluate the first control at t (same shape as ``t``)."""
         return self.controls.evaluate(t)[0]
 
     def u2(self, t: np.ndarray) -> np.ndarray:
-        """Evaluate u2(t), shape of ``t``."""
+        """Evaluate the second control at t (same shape as ``t``)."""
         return self.controls.evaluate(t)[1]
 
     @property
@@ -528,7 +528,7 @@ class KRTrajectory:
         return self.coefficients.sum(axis=1)
 
 
-def kr_trajectory(singular: SingularLike, p: Sequence[float],
+def kr_trajectory(singular: SingularLike, p: ArrayLike,
                   controls: PolynomialControls) -> KRTrajectory:
     """Integrate x' = κ1 u1 + κ2 u2 exactly from x(0) = p for polynomial controls.
 
@@ -558,7 +558,7 @@ def kr_trajectory(singular: SingularLike, p: Sequence[float],
     return KRTrajectory(flags, start, controls, coef, emap.degrees)
 
 
-def endpoint(singular: SingularLike, p: Sequence[float],
+def endpoint(singular: SingularLike, p: ArrayLike,
              controls: PolynomialControls) -> np.ndarray:
     """Return x(1) for x(0) = p and polynomial controls.
 
@@ -578,7 +578,7 @@ def endpoint(singular: SingularLike, p: Sequence[float],
     return endpoint_map(flags, *controls.degrees).endpoint(start, controls.u1, controls.u2)
 
 
-def endpoint_jacobian(singular: SingularLike, p: Sequence[float],
+def endpoint_jacobian(singular: SingularLike, p: ArrayLike,
                       controls: PolynomialControls) -> tuple[np.ndarray, np.ndarray]:
     """Return x(1) and its exact Jacobian with respect to [u1 coeffs, u2 coeffs].
 
@@ -602,9 +602,9 @@ def endpoint_jacobian(singular: SingularLike, p: Sequence[float],
     return emap.endpoint_jacobian(start, controls.u1, controls.u2, 2)
 
 
-def trajectory_jacobian(singular: SingularLike, p: Sequence[float],
+def trajectory_jacobian(singular: SingularLike, p: ArrayLike,
                         controls: PolynomialControls,
-                        t: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+                        t: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Return x(t_k) and its exact Jacobian with respect to [u1 coeffs, u2 coeffs].
 
     Parameters

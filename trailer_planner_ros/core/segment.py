@@ -10,9 +10,8 @@ length L scales positions and the speed by L (see :mod:`.model`).
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
-
 import numpy as np
+from numpy.typing import ArrayLike
 from numpy.polynomial import legendre
 
 from .chart import Chart
@@ -22,7 +21,7 @@ __all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_eff
 
 
 def gauss_nodes(count: int, panels: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """Composite Gauss–Legendre nodes and weights on [0, 1].
+    """Return composite Gauss–Legendre nodes and weights on [0, 1].
 
     Parameters
     ----------
@@ -68,7 +67,9 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
     fine_x, fine_w = legendre.leggauss(2 * nodes)
     edges = np.linspace(0.0, 1.0, panels + 1)
     lefts, widths = edges[:-1], np.diff(edges)
-    done_s, done_w, total_done = [], [], 0.0
+    done_s: list[np.ndarray] = []
+    done_w: list[np.ndarray] = []
+    total_done = 0.0
     for round_index in range(max_rounds):
         half = 0.5 * widths[:, None]
         mids = lefts[:, None] + half
@@ -82,7 +83,8 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
         total = total_done + float(np.sum(est_f))
         bad = np.abs(est_f - est_c) > tolerance * max(abs(total), 1e-300) / max(1, len(est_f))
         if not np.all(np.isfinite(est_f)):
-            return float('inf'), xs_f, np.repeat(half[:, 0], 2 * nodes) * np.tile(fine_w, len(half))
+            weights = np.repeat(half[:, 0], 2 * nodes) * np.tile(fine_w, len(half))
+            return float('inf'), xs_f, weights
         last = round_index == max_rounds - 1 or 2 * np.count_nonzero(bad) + len(done_s) \
             > max_panels
         keep = ~bad | last
@@ -101,7 +103,7 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
 
 def unit_commands(chart: Chart, trajectory: KRTrajectory, s: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Configurations and unit-model car commands along a KR trajectory.
+    """Evaluate configurations and unit-model car commands along a KR trajectory.
 
     Parameters
     ----------
@@ -126,7 +128,7 @@ def unit_commands(chart: Chart, trajectory: KRTrajectory, s: np.ndarray
 
 def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.0,
                 tolerance: float = 1e-8) -> float:
-    """∫_0^1 (ṽ1² + L² ṽ2²) ds of a KR trajectory in a chart (adaptive quadrature)."""
+    """Return ∫_0^1 (ṽ1² + L² ṽ2²) ds of a KR trajectory in a chart (adaptive quadrature)."""
     def integrand(s: np.ndarray) -> np.ndarray:
         _, v1, v2 = unit_commands(chart, trajectory, s)
         return v1 ** 2 + (hitch_length * v2) ** 2
@@ -166,46 +168,46 @@ class Segment:
 
     @property
     def pattern(self) -> str:
-        """The chart pattern as text, e.g. ``'tan,R,S'``."""
+        """Return the chart pattern as text, e.g. ``'tan,R,S'``."""
         return str(self.chart.pattern)
 
     @property
     def t_end(self) -> float:
-        """End time in s."""
+        """Return the end time in s."""
         return self.t_start + self.duration
 
     @property
     def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
-        """Shifted Chebyshev coefficients of u1 and u2 on s ∈ [0, 1]."""
+        """Return the shifted Chebyshev coefficients of u1 and u2 on s ∈ [0, 1]."""
         return self.trajectory.controls.u1, self.trajectory.controls.u2
 
-    def local_time(self, t: np.ndarray) -> np.ndarray:
-        """Normalised time s = (t − t_start) / duration, clipped to [0, 1]."""
+    def local_time(self, t: ArrayLike) -> np.ndarray:
+        """Return the normalised time s = (t − t_start) / duration, clipped to [0, 1]."""
         return np.clip((np.asarray(t, dtype=float) - self.t_start) / self.duration, 0.0, 1.0)
 
     def to_physical(self, zeta_unit: np.ndarray) -> np.ndarray:
-        """Unit-model configurations → physical ones (positions times L)."""
+        """Convert unit-model configurations to physical ones (positions times L)."""
         out = np.array(zeta_unit, dtype=float, copy=True)
         out[..., :2] *= self.hitch_length
         return out
 
     def to_unit(self, zeta: np.ndarray) -> np.ndarray:
-        """Physical configurations → unit model (positions divided by L)."""
+        """Convert physical configurations to the unit model (positions divided by L)."""
         out = np.array(zeta, dtype=float, copy=True)
         out[..., :2] /= self.hitch_length
         return out
 
     def configuration(self, t: np.ndarray) -> np.ndarray:
-        """Planned configuration at times t (s), shape t.shape + (n + 3,)."""
+        """Evaluate the planned configuration at times t (s), shape t.shape + (n + 3,)."""
         s = self.local_time(t)
         return self.to_physical(self.chart.psi(self.trajectory(s)))
 
     def kr_state(self, t: np.ndarray) -> np.ndarray:
-        """KR coordinates x at times t (unit model), shape t.shape + (n + 3,)."""
+        """Evaluate the KR coordinates x at times t (unit model), shape t.shape + (n + 3,)."""
         return self.trajectory(self.local_time(t))
 
     def commands(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Open-loop car commands (v1 rad/s, v2 m/s) at times t."""
+        """Evaluate the open-loop car commands at times t: v1 in rad/s, v2 in m/s."""
         s = np.atleast_1d(self.local_time(t))
         _, v1, v2 = unit_commands(self.chart, self.trajectory, s)
         shape = np.shape(t)
@@ -214,7 +216,7 @@ class Segment:
 
     def feedback_commands(self, t: float, zeta: np.ndarray, check: bool = True
                           ) -> tuple[float, float]:
-        """Closed-loop commands at a measured configuration (paper §5, step iv).
+        """Evaluate closed-loop commands at a measured configuration (paper §5, step iv).
 
         v1 = ν̂(ζ) u1(s) + η̂(ζ) u2(s), v2 = μ̂(ζ) u2(s), rescaled to physical time and L.
 
@@ -233,15 +235,15 @@ class Segment:
         return float(v1) / self.duration, float(v2) * self.hitch_length / self.duration
 
     def unit_effort(self) -> float:
-        """∫_0^1 (ṽ1² + L² ṽ2²) ds on the unit model (adaptive Gauss–Legendre, 1e-8)."""
+        """Return ∫_0^1 (ṽ1² + L² ṽ2²) ds on the unit model (adaptive Gauss–Legendre, 1e-8)."""
         return unit_effort(self.chart, self.trajectory, self.hitch_length)
 
     def effort(self) -> float:
-        """Physical effort ∫ (v1² + v2²) dt over the segment."""
+        """Return the physical effort ∫ (v1² + v2²) dt over the segment."""
         return self.unit_effort() / self.duration
 
     def peak_unit_commands(self, samples: int = 513) -> tuple[float, float]:
-        """max |ṽ1| and max |L ṽ2| over the segment (unit time).
+        """Return max |ṽ1| and max |L ṽ2| over the segment (unit time).
 
         A uniform grid, then three zooms (by 1/32) around each grid maximum.
         """
@@ -263,7 +265,7 @@ class Segment:
         return peaks[0], peaks[1] * self.hitch_length
 
     def min_margin(self, samples: int = 257) -> tuple[float, float, int]:
-        """Smallest chart margin along the segment, refined where it shrinks.
+        """Return the smallest chart margin along the segment, refined where it shrinks.
 
         The margin is evaluated on a uniform grid, then twice more on a fine grid of
         the two cells around the current minimum (a zoom by 1/64 each time).
@@ -292,10 +294,11 @@ class Segment:
         return best, best_s, joint
 
     def singular_crossings(self, samples: int = 401) -> list[tuple[int, float]]:
-        """Joints i and times t where θ_i − θ_{i−1} crosses ±π/2 inside the segment.
+        """Find the joints i and times t where θ_i − θ_{i−1} crosses ±π/2 inside the segment.
 
         Sign changes of cos(θ_i − θ_{i−1}) on a fine grid, refined by a vectorised
-        Illinois iteration to 1e-13 in s (60 iterations at most). Returns a list of (joint, physical time).
+        Illinois iteration to 1e-13 in s (60 iterations at most). Returns a list of
+        (joint, physical time).
         """
         n = self.chart.trailers
         if n == 0:

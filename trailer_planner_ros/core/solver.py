@@ -42,9 +42,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 import math
 import time
-from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import ConfigurationError, PlanningError, UnreachableError
 from .kumpera_ruiz import SingularLike, endpoint_u1_degrees, normalize_singular, u2_coordinate
@@ -152,7 +152,7 @@ def residual_scale(p: np.ndarray, q: np.ndarray) -> float:
     return max(1.0, float(np.max(np.abs(p))), float(np.max(np.abs(q))))
 
 
-def endpoint_residual(singular: SingularLike, p: Sequence[float], q: Sequence[float],
+def endpoint_residual(singular: SingularLike, p: ArrayLike, q: ArrayLike,
                       controls: PolynomialControls) -> float:
     """Return max_j |x_j(1) − q_j| / max(1, |p|∞, |q|∞) for controls from p.
 
@@ -178,11 +178,11 @@ def _check_positive_int(value: int, name: str) -> int:
     return int(value)
 
 
-def _check_positive_float(value: float, name: str, allow_none: bool = False) -> float:
+def _check_positive_float(value: float | None, name: str, allow_none: bool = False) -> float:
     if value is None and allow_none:
         return math.inf
     try:
-        out = float(value)
+        out = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise ConfigurationError(f'{name} must be a positive number, got {value!r}') from None
     if not out > 0.0 or math.isnan(out):
@@ -366,7 +366,7 @@ def _quadratic_roots(system: _System, row: int, a_p: np.ndarray,
     return [a_p + s * v for s in roots]
 
 
-def solve_minimal(singular: SingularLike, p: Sequence[float], q: Sequence[float], *,
+def solve_minimal(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
                   max_iterations: int = 40, time_limit: float = 0.5, seeds: int = 16,
                   tolerance: float = TOLERANCE, abnormal_tolerance: float = 1e-9,
                   max_solutions: int | None = None) -> list[KRSolution]:
@@ -486,7 +486,7 @@ def solve_minimal(singular: SingularLike, p: Sequence[float], q: Sequence[float]
     out = []
     for k, (a, rel, its) in enumerate(found):
         method = 'linear' if structure.method == 'linear' else f'quadratic-root-{k}'
-        out.append(KRSolution(PolynomialControls(a, [b0]), rel, method, its))
+        out.append(KRSolution(PolynomialControls(a, np.array([b0])), rel, method, its))
     return out
 
 
@@ -496,7 +496,8 @@ def _deduplicate(found: list[tuple]) -> list[tuple]:
     kept: list[tuple] = []
     for item in found:
         a = item[0]
-        if all(np.linalg.norm(a - k[0]) > 1e-7 * max(1.0, np.linalg.norm(a)) for k in kept):
+        if all(np.linalg.norm(a - k[0]) > 1e-7 * max(1.0, float(np.linalg.norm(a)))
+               for k in kept):
             kept.append(item)
     return kept
 
@@ -541,7 +542,7 @@ def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.n
             f'numerical solve failed: no Newton start of {tried}/{seeds} reached the goal '
             f'within {max_iterations} iterations (best relative residual {best:.3g} > '
             f'{tolerance:.3g})' + ('; time limit reached' if timed_out else ''))
-    return [KRSolution(PolynomialControls(a, [b0]), rel, f'newton-seed-{index}', its)
+    return [KRSolution(PolynomialControls(a, np.array([b0])), rel, f'newton-seed-{index}', its)
             for a, rel, its, index in _deduplicate(found)]
 
 
@@ -549,10 +550,10 @@ def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.n
 # Projection onto the end-point constraint
 # ---------------------------------------------------------------------------
 
-def project_to_endpoint(singular: SingularLike, p: Sequence[float], q: Sequence[float],
+def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
                         controls: PolynomialControls, *, max_iterations: int = 100,
                         tolerance: float = TOLERANCE,
-                        weights: Sequence[float] | None = None,
+                        weights: ArrayLike | None = None,
                         time_limit: float | None = None) -> PolynomialControls:
     """Correct controls by minimum-norm Gauss–Newton steps so that x(1) = q.
 
