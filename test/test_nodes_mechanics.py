@@ -1,0 +1,198 @@
+"""Node mechanics with a stand-in planner: timing, stamps, cancel, preemption, faults.
+
+The core's planner is replaced by :class:`fakes.OpenLoopPlan` (fixed open-loop
+commands), so these tests isolate what the nodes do: the stamped command grid, the
+prediction, the state machine, watchdogs and parameter checks.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+from geometry_msgs.msg import TwistStamped
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from conftest import wait_until
+from fakes import OpenLoopPlan, wiggle
+from trailer_planner_ros import conversions as cv, planner_node
+
+pytestmark = pytest.mark.timeout(90)
+
+GOAL = [1.0, 0.0, 0.0, 0.0, 0.0]
+
+
+@pytest.fixture
+def fake_planner(monkeypatch):
+    """Replace the core planner by a 4 s open-loop wiggle; return the plans made."""
+    made: list = []
+
+    def fake_plan(start, goal, **kwargs):
+        plan = OpenLoopPlan(start, 4.0, wiggle(4.0, 0.8, 0.6),
+                            hitch_length=kwargs.get('hitch_length', 1.0))
+        made.append(plan)
+        return plan
+
+    monkeypatch.setattr(planner_node, 'make_plan', fake_plan)
+    return made
+
+
+def start(harness, planner=None, simulator=None):
+    node, sim = harness.pair(planner=dict({'goal': GOAL, 'goal_tolerance': 0.0},
+                                          **(planner or {})),
+                             simulator=simulator)
+    assert wait_until(lambda: node._latest is not None, 10), 'no configuration'
+    return node, sim
+
+
+def plan_name(harness):
+    return f'{harness.namespace}/trailer_planner/plan'
+
+
+def test_open_loop_maneuver_on_the_command_grid(harness, fake_planner):
+    commands = harness.record(TwistStamped, f'{harness.namespace}/cmd_vel', 100)
+    node, sim = start(harness)
+    response = harness.trigger(plan_name(harness))
+    assert response.success, response.message
+    summary = json.loads(response.message)
+    assert summary['duration'] == 4.0 and summary['preempted'] is False
+    assert wait_until(lambda: node.state == 'done', 30)
+    assert wait_until(lambda: len(commands) and commands[-1].twist.linear.x == 0.0, 5)
+    last = cv.time_to_ns(commands[-1].header.stamp) * 1e-9
+    assert wait_until(lambda: sim.simulated_time > last, 5)  # the state lags the clock
+    error = np.max(np.abs(sim.configuration - fake_planner[-1].goal))
+    assert error < 1e-3
+    moving = [cv.time_to_ns(c.header.stamp) for c in commands if c.twist.linear.x != 0.0]
+    steps = np.diff(moving)
+    assert np.all(steps % 10_000_000 == 0), 'commands off the 100 Hz grid'
+    assert len(moving) >= 390
+    assert sim.late_commands == 0
+
+
+def test_cancel_stops_at_once(harness, fake_planner):
+    node, sim = start(harness)
+    assert harness.trigger(plan_name(harness)).success
+    assert wait_until(lambda: sim.simulated_time > 1.0, 10)
+    response = harness.trigger(f'{harness.namespace}/trailer_planner/cancel')
+    assert response.success
+    assert json.loads(response.message) == {'state': 'idle', 'was_executing': True}
+    assert node.state == 'idle'
+    time.sleep(0.2)
+    frozen = sim.configuration
+    time.sleep(0.3)
+    assert np.array_equal(frozen, sim.configuration)
+    again = harness.trigger(f'{harness.namespace}/trailer_planner/cancel')
+    assert json.loads(again.message)['was_executing'] is False
+
+
+def test_plan_while_executing_preempts(harness, fake_planner):
+    node, sim = start(harness)
+    assert harness.trigger(plan_name(harness)).success
+    assert wait_until(lambda: sim.simulated_time > 1.5, 10)
+    response = harness.trigger(plan_name(harness))
+    assert response.success, response.message
+    summary = json.loads(response.message)
+    assert summary['preempted'] is True
+    assert summary['start'] != [0.0] * 5
+    assert wait_until(lambda: node.state == 'done', 30)
+    time.sleep(0.2)
+    second = fake_planner[-1]
+    assert np.allclose(second.start, summary['start'])
+    assert np.max(np.abs(sim.configuration - second.goal)) < 1e-3
+
+
+def test_goal_topic_starts_a_maneuver(harness, fake_planner):
+    node, sim = start(harness)
+    pub = harness.client.create_publisher(JointState, f'{harness.namespace}/goal', 10)
+    goal = [0.5, 0.5, 0.1, 0.2, 0.3]
+    assert wait_until(lambda: pub.get_subscription_count() > 0, 5)
+    pub.publish(cv.joint_state_from_configuration(goal, 0))
+    assert wait_until(lambda: node.state == 'executing', 10)
+    assert list(node.get_parameter('goal').value) == goal
+
+
+def test_refused_parameters_keep_old_values(harness, fake_planner):
+    node, _ = start(harness)
+    bad = [
+        Parameter('hitch_length', value=-1.0),
+        Parameter('hitch_length', value=float('nan')),
+        Parameter('mode', value='fast'),
+        Parameter('goal', value=[0.0, 1.0]),
+        Parameter('goal', value=[0.0, float('nan'), 0.0, 0.0, 0.0]),
+        Parameter('trailers', value=3),
+        Parameter('command_rate', value=0.0),
+        Parameter('frame_id', value=' '),
+        Parameter('max_speed', value='fast'),
+    ]
+    for parameter in bad:
+        result = node.set_parameters([parameter])[0]
+        assert not result.successful, parameter.name
+        assert result.reason
+    assert node.get_parameter('hitch_length').value == 1.0
+    assert node.get_parameter('mode').value == 'gentle'
+    assert list(node.get_parameter('goal').value) == GOAL
+    assert node.set_parameters([Parameter('mode', value='minimal')])[0].successful
+    assert harness.trigger(plan_name(harness)).success
+
+
+def test_stale_configuration_stops_and_recovers(harness, fake_planner):
+    """Simulator killed mid-maneuver: zero velocity and failed; then plans again."""
+    from trailer_planner_ros.simulator_node import TrailerSimulatorNode
+    commands = harness.record(TwistStamped, f'{harness.namespace}/cmd_vel', 100)
+    node, sim = start(harness, planner={'use_sim_time': False, 'stale_timeout': 0.3},
+                      simulator={'publish_clock': False})
+    assert harness.trigger(plan_name(harness)).success
+    assert wait_until(lambda: node.state == 'executing', 5)
+    time.sleep(0.5)
+    assert node.state == 'executing', node.status_values()
+    harness.executor.remove_node(sim)
+    sim.destroy_node()
+    harness.nodes.remove(sim)
+    killed = time.monotonic()
+    assert wait_until(lambda: node.state == 'failed', 2.0)
+    assert time.monotonic() - killed < 0.3 + 0.2
+    assert 'stale' in node.status_values()['last_error']
+    assert wait_until(lambda: commands[-1].twist.linear.x == 0.0, 1.0)
+    refused = harness.trigger(plan_name(harness))
+    assert not refused.success
+    assert json.loads(refused.message)['error'] == 'StaleConfiguration'
+    harness.add(TrailerSimulatorNode(
+        namespace=harness.namespace, context=harness.context,
+        parameter_overrides=harness.overrides({'publish_clock': False})))
+    assert wait_until(lambda: harness.trigger(plan_name(harness)).success, 5.0, 0.1)
+    assert node.state == 'executing'
+
+
+def test_planner_killed_simulator_watchdog_stops(harness, fake_planner):
+    node, sim = start(harness, simulator={'command_timeout': 0.2})
+    assert harness.trigger(plan_name(harness)).success
+    assert wait_until(lambda: sim.simulated_time > 1.0, 10)
+    harness.executor.remove_node(node)
+    node.destroy_node()
+    harness.nodes.remove(node)
+    killed_at = sim.simulated_time
+    assert wait_until(lambda: sim._command_timed_out, 5)
+    stopped_at = sim.simulated_time
+    assert stopped_at - killed_at < 0.2 + 0.1
+    frozen = sim.configuration
+    time.sleep(0.3)
+    assert np.array_equal(frozen, sim.configuration)
+
+
+def test_simulator_reset_and_disturbance(harness, fake_planner):
+    _, sim = start(harness)
+    pub = harness.client.create_publisher(JointState, f'{harness.namespace}/disturbance', 10)
+    assert wait_until(lambda: pub.get_subscription_count() > 0, 5)
+    msg = JointState()
+    msg.name, msg.position = ['theta_1'], [0.05]
+    pub.publish(msg)
+    assert wait_until(lambda: sim.configuration[3] == 0.05, 5)
+    msg.name, msg.position = ['theta_9'], [1.0]
+    pub.publish(msg)
+    response = harness.trigger(f'{harness.namespace}/trailer_simulator/reset')
+    assert response.success
+    assert json.loads(response.message)['configuration'] == [0.0] * 5
+    assert np.array_equal(sim.configuration, np.zeros(5))

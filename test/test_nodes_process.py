@@ -1,0 +1,127 @@
+"""The two nodes as separate processes over DDS (console scripts or ``python -m``)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+from conftest import wait_until
+from trailer_planner_ros import conversions as cv
+
+pytestmark = pytest.mark.timeout(180)
+
+ROOT = Path(__file__).resolve().parent.parent
+GOAL = [0.5, 0.2, 0.1, 0.2, 0.3]
+
+
+def command(executable: str, module: str) -> list:
+    """Return the console script beside this interpreter, else ``python -m module``."""
+    script = Path(sys.executable).parent / executable
+    if script.exists():
+        return [str(script)]
+    return [sys.executable, '-m', module]
+
+
+def environment() -> dict:
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), env.get('PYTHONPATH')]))
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class Processes:
+    """Child processes of one test, always ended (SIGINT, then SIGKILL) by id."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        self.children: list = []
+        self.tmp_path = tmp_path
+
+    def start(self, executable: str, module: str, *ros_args: str) -> subprocess.Popen:
+        log = open(self.tmp_path / f'{executable}_{len(self.children)}.log', 'w')
+        child = subprocess.Popen(command(executable, module) + ['--ros-args', *ros_args],
+                                 env=environment(), stdout=log, stderr=subprocess.STDOUT,
+                                 cwd=self.tmp_path)
+        self.children.append((child, log))
+        return child
+
+    def output(self, child: subprocess.Popen) -> str:
+        for c, log in self.children:
+            if c is child:
+                log.flush()
+                return Path(log.name).read_text()
+        return ''
+
+    def stop(self, child: subprocess.Popen, timeout: float = 10.0) -> int:
+        if child.poll() is None:
+            child.send_signal(signal.SIGINT)
+            try:
+                child.wait(timeout)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait(5)
+        return child.returncode
+
+    def close(self) -> None:
+        for child, log in self.children:
+            self.stop(child)
+            log.close()
+
+
+@pytest.fixture
+def processes(tmp_path):
+    p = Processes(tmp_path)
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+def test_nodes_as_processes_plan_and_execute(harness, processes):
+    ns = harness.namespace
+    status: list = harness.record(DiagnosticArray, f'{ns}/status', 50)
+    configurations = harness.record(JointState, f'{ns}/configuration', 1000)
+    commands = harness.record(TwistStamped, f'{ns}/cmd_vel', 1000)
+    sim = processes.start(
+        'trailer_simulator', 'trailer_planner_ros.simulator_node', '-r', f'__ns:={ns}',
+        '-p', 'initial_configuration:=[0.0, 0.0, 0.0, 0.0, 0.0]',
+        '-p', 'real_time_factor:=10.0', '-p', 'lockstep_period:=0.01')
+    planner = processes.start(
+        'trailer_planner', 'trailer_planner_ros.planner_node', '-r', f'__ns:={ns}',
+        '-p', 'use_sim_time:=true', '-p', f'goal:={json.dumps(GOAL)}')
+    assert wait_until(lambda: configurations, 30), processes.output(sim)
+    response = harness.trigger(f'{ns}/trailer_planner/plan', timeout=60)
+    assert response.success, response.message
+    summary = json.loads(response.message)
+
+    def state():
+        return status[-1].status[0].message if status else ''
+
+    assert wait_until(lambda: state() == 'executing', 20)
+    assert wait_until(lambda: state() not in ('', 'executing'), 120), processes.output(planner)
+    assert state() == 'done', processes.output(planner)
+    assert wait_until(lambda: commands and commands[-1].twist.linear.x == 0.0, 5)
+    stop = cv.time_to_ns(commands[-1].header.stamp)
+    assert wait_until(lambda: cv.time_to_ns(configurations[-1].header.stamp) > stop, 10)
+    final = np.array(configurations[-1].position)
+    assert float(np.max(np.abs(final - np.array(GOAL)))) <= 1e-3
+    assert summary['duration'] > 0
+    assert processes.stop(planner) == 0, processes.output(planner)
+    assert processes.stop(sim) == 0, processes.output(sim)
+
+
+def test_refused_start_up_parameter_exits_with_its_reason(processes):
+    planner = processes.start('trailer_planner', 'trailer_planner_ros.planner_node',
+                              '-p', 'hitch_length:=-1.0')
+    planner.wait(60)
+    assert planner.returncode == 2
+    assert 'hitch_length' in processes.output(planner)

@@ -1,0 +1,821 @@
+"""Planner node ``trailer_planner``: exact plans for the n-trailer, executed closed loop.
+
+Interfaces (machine-readable in ``msg_schemas/interfaces.json``): subscribes
+``configuration`` and ``goal`` (sensor_msgs/JointState), serves ``~/plan`` and
+``~/cancel`` (std_srvs/Trigger, JSON messages), publishes ``cmd_vel``
+(geometry_msgs/TwistStamped), ``planned_path``, ``planned_trajectory``, ``markers``
+and ``status``.
+
+Execution. Commands are stamped on a grid of 1/``command_rate`` (node clock, so
+simulated time with ``use_sim_time``). For the period starting at stamp t_k the node
+predicts the configuration at t_k + dt/2 from the latest measurement (integrating the
+model under the commands it has sent since the measurement's stamp) and evaluates the
+plan's inverse feedback there (``Plan.feedback_commands``): a midpoint rule, so the
+sampled loop stays second-order accurate. When the configuration predicted at t_k
+leaves the plan by more than ``replan_threshold``, or leaves the plan's chart, the node
+stops (zero velocity from t_k on; the system is driftless, so it stays where it is) and
+replans from there to the same goal. ``~/plan`` and a new ``goal`` while executing
+preempt the same way: stop, then plan from the stopped configuration. When the latest
+configuration is older than ``stale_timeout`` (node time or wall time) the node
+commands zero velocity and reports ``failed``.
+
+Threads. Control (command timer, configuration subscription, ``~/cancel``), planning
+(``~/plan``, ``goal``, replanning) and monitoring (wall-clock watchdog and status) run
+in three mutually exclusive callback groups under a multi-threaded executor, so
+planning never delays a command tick. Every callback catches its exceptions: bad input
+is logged with its reason and the node keeps working.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+import itertools
+import math
+import sys
+import threading
+import time
+from typing import Any, Optional
+
+import numpy as np
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+from rcl_interfaces.msg import SetParametersResult
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Path
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from . import conversions, params
+from .core import ChartDomainError, ConfigurationError, TrailerPlannerError
+from .integration import integrate_commands, rk4
+
+__all__ = ['TrailerPlannerNode', 'main', 'IDLE', 'EXECUTING', 'DONE', 'FAILED']
+
+IDLE, EXECUTING, DONE, FAILED = 'idle', 'executing', 'done', 'failed'
+#: Zero commands sent after a maneuver ends, is cancelled or fails.
+ZERO_TICKS = 10
+#: Largest number of automatic replans towards one goal.
+MAX_REPLANS = 50
+#: Largest number of correction plans at the end of a maneuver.
+MAX_CORRECTIONS = 5
+#: Shortest automatic replan, in command periods (short plans track poorly).
+MIN_REPLAN_PERIODS = 200
+#: Command history kept for prediction.
+HISTORY = 256
+#: Rate of the wall-clock watchdog in Hz; status and markers go out every 4th check.
+WATCHDOG_RATE = 20.0
+#: Distance (max-abs, m and rad) below which the goal counts as already reached.
+GOAL_REACHED = 1e-9
+
+
+def make_plan(*args: Any, **kwargs: Any) -> Any:
+    """Call :func:`trailer_planner_ros.core.plan` (imported on first use)."""
+    from . import core
+    planner = getattr(core, 'plan', None)
+    if planner is None:  # a core that does not re-export it (yet)
+        from .core.planner import plan as planner
+    return planner(*args, **kwargs)
+
+
+@dataclass
+class _Measurement:
+    zeta: np.ndarray
+    stamp_ns: int       # time the configuration refers to (node time base)
+    received_ns: int    # node clock at receipt
+    received_wall: float  # time.monotonic() at receipt
+
+
+@dataclass
+class _Execution:
+    plan: Any
+    goal: np.ndarray
+    replans: int = 0
+    corrections: int = 0
+    ident: int = 0
+    settle_stamp: Optional[int] = None
+    t0_ns: Optional[int] = None
+    last_k: int = -1
+    hold: bool = False
+    hold_reason: str = ''
+    replan_wanted: bool = False
+    freeze: Optional[np.ndarray] = None
+    hold_event: threading.Event = field(default_factory=threading.Event)
+
+
+class _PlanRefused(Exception):
+    """A ``~/plan`` request cannot be served (``kind`` names the cause)."""
+
+    def __init__(self, kind: str, reason: str) -> None:
+        super().__init__(reason)
+        self.kind = kind
+
+
+class TrailerPlannerNode(Node):
+    """Plans exact n-trailer maneuvers and executes them on cmd_vel in closed loop.
+
+    Parameters
+    ----------
+    node_name : str
+        Node name (default ``trailer_planner``).
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``namespace``,
+        ``parameter_overrides``, ...).
+    """
+
+    def __init__(self, node_name: str = 'trailer_planner', **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self._control = MutuallyExclusiveCallbackGroup()
+        self._planning = MutuallyExclusiveCallbackGroup()
+        self._monitor = MutuallyExclusiveCallbackGroup()
+        self._lock = threading.RLock()
+        values = params.declare(self, params.PLANNER_PARAMETERS)
+        self._n = int(values['trailers'])
+        self._values = values
+        self._validator = params.on_set_validator(params.PLANNER_PARAMETERS, lambda: self._n)
+        params.install_logging(self, params.PLANNER_PARAMETERS, lambda: self._n,
+                               self._remember_error)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+        self._state = IDLE
+        self._phase = 'waiting for a goal'
+        self._last_error = ''
+        self._execution: Optional[_Execution] = None
+        self._latest: Optional[_Measurement] = None
+        self._history: deque = deque(maxlen=HISTORY)
+        self._zero_ticks = 0
+        self._tracking_error = 0.0
+        self._final_error: Optional[float] = None
+        self._ids = itertools.count(1)
+        self._last_plan: Any = None
+        self._rejects: dict = {}
+        self._watchdog_count = 0
+        self._warned_stamp = False
+        self._config_rejected = ''
+        self._done_replans = 0
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._cmd_pub = self.create_publisher(TwistStamped, 'cmd_vel', reliable)
+        self._path_pub = self.create_publisher(Path, 'planned_path', latched)
+        self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory',
+                                                     latched)
+        self._markers_pub = self.create_publisher(MarkerArray, 'markers', latched)
+        self._status_pub = self.create_publisher(DiagnosticArray, 'status', reliable)
+        self.create_subscription(JointState, 'configuration', self._on_configuration,
+                                 qos_profile_sensor_data, callback_group=self._control)
+        self.create_subscription(JointState, 'goal', self._on_goal, reliable,
+                                 callback_group=self._monitor)
+        self._pending_goal: Optional[np.ndarray] = None
+        self._goal_trigger = self.create_guard_condition(
+            self._on_goal_trigger, callback_group=self._planning)
+        self.create_service(Trigger, '~/plan', self._on_plan, callback_group=self._planning)
+        self.create_service(Trigger, '~/cancel', self._on_cancel,
+                            callback_group=self._control)
+        self._replan_trigger = self.create_guard_condition(
+            self._on_replan, callback_group=self._planning)
+        self._visuals: Any = None
+        self._visual_trigger = self.create_guard_condition(
+            self._on_visuals, callback_group=self._monitor)
+        self._timer = self.create_timer(1.0 / float(values['command_rate']), self._on_tick,
+                                        callback_group=self._control)
+        self.create_timer(1.0 / WATCHDOG_RATE, self._on_watchdog,
+                          callback_group=self._monitor,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f'planning for {self._n} trailers, L = {values["hitch_length"]} m, '
+            f'mode {values["mode"]}, cmd_vel at {values["command_rate"]} Hz')
+
+    # ----------------------------------------------------------------- parameters
+    def _param(self, name: str) -> Any:
+        return self._values[name]
+
+    @property
+    def _period_ns(self) -> int:
+        return int(round(1e9 / float(self._values['command_rate'])))
+
+    def _on_set_parameters(self, parameters: list) -> SetParametersResult:
+        try:
+            reason = self._validator(parameters)
+            if reason is None and any(p.name == 'command_rate' for p in parameters):
+                with self._lock:
+                    if self._state == EXECUTING:
+                        reason = 'command_rate cannot change while executing; cancel first'
+        except Exception as exc:  # never let an exception escape a callback
+            reason = f'invalid parameter: {exc!r}'
+        if reason:
+            if reason.startswith('command_rate cannot'):
+                self.get_logger().warning(f'parameter refused: {reason}')
+                self._remember_error(reason)
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, parameters: list) -> None:
+        try:
+            values = dict(self._values)
+            for p in parameters:
+                if p.name in values:
+                    values[p.name] = list(p.value) if isinstance(
+                        p.value, (list, tuple, np.ndarray)) else p.value
+            self._values = values
+            if any(p.name == 'command_rate' for p in parameters):
+                self._timer.timer_period_ns = self._period_ns
+        except Exception as exc:
+            self.get_logger().error(f'applying parameters failed: {exc!r}')
+
+    # -------------------------------------------------------------------- helpers
+    def _remember_error(self, reason: str) -> None:
+        with self._lock:
+            self._last_error = reason
+
+    def _reject(self, reason: str) -> None:
+        """Log a rejected input (identical reasons at most once per second)."""
+        now = time.monotonic()
+        last = self._rejects.get(reason)
+        if last is None or now - last > 1.0:
+            if len(self._rejects) > 256:
+                self._rejects.clear()
+            self._rejects[reason] = now
+            self.get_logger().warning(reason)
+        self._remember_error(reason)
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _stale_reason(self, meas: Optional[_Measurement], now_ns: int) -> Optional[str]:
+        timeout = float(self._values['stale_timeout'])
+        if meas is None:
+            reason = 'no configuration received yet on ' + self.resolve_topic_name(
+                'configuration')
+            if self._config_rejected:
+                reason += f' (last one rejected: {self._config_rejected})'
+            return reason
+        age_node = (now_ns - meas.received_ns) * 1e-9
+        age_wall = time.monotonic() - meas.received_wall
+        if age_node > timeout or age_wall > timeout:
+            return (f'configuration is stale: last one {max(age_node, age_wall):.3f} s ago '
+                    f'(stale_timeout {timeout:g} s)')
+        return None
+
+    def _predict(self, meas: _Measurement, t_ns: int) -> np.ndarray:
+        """Predict the configuration at ``t_ns`` from ``meas`` and the commands sent."""
+        relevant = []
+        for command in reversed(self._history):
+            relevant.append(command)
+            if command[0] <= meas.stamp_ns:
+                break
+        relevant.reverse()
+        return integrate_commands(meas.zeta, meas.stamp_ns, t_ns, relevant,
+                                  float(self._values['hitch_length']))
+
+    def _publish_command(self, v1: float, v2: float, stamp_ns: int) -> None:
+        self._history.append((stamp_ns, float(v1), float(v2)))
+        self._cmd_pub.publish(conversions.twist_from_commands(v1, v2, stamp_ns))
+
+    def _scheduled_ns(self) -> tuple:
+        """Return ``(now, scheduled time of the running timer call)`` in ns.
+
+        The timer's next call time minus one period is the grid point of this call;
+        the clock is read on both sides of the timer query so that a clock update in
+        between (another thread) cannot skew it.
+        """
+        now = self._now_ns()
+        for _ in range(3):
+            try:
+                until = self._timer.time_until_next_call()
+            except Exception:
+                return now, now
+            after = self._now_ns()
+            if until is None:
+                return after, after
+            if after == now:
+                break
+            now = after
+        scheduled = now + int(until) - self._period_ns
+        return now, min(scheduled, now)
+
+    # -------------------------------------------------------------- state changes
+    def _fail(self, reason: str) -> None:
+        """Stop (zero velocity) and report failed; safe from any thread."""
+        with self._lock:
+            ex = self._execution
+            self._execution = None
+            self._state = FAILED
+            self._phase = 'stopped'
+            self._last_error = reason
+            self._zero_ticks = ZERO_TICKS
+            if ex is not None:
+                ex.hold_event.set()
+            self._publish_command(0.0, 0.0, self._now_ns())
+        self.get_logger().error(f'execution failed: {reason}')
+        self._publish_status()
+
+    def _finish(self, ex: _Execution, zeta: np.ndarray) -> None:
+        error = float(np.max(np.abs(zeta - ex.goal)))
+        with self._lock:
+            if self._execution is ex:
+                self._execution = None
+            self._state = DONE
+            self._phase = 'goal reached'
+            self._final_error = error
+            self._done_replans = ex.replans
+            self._zero_ticks = ZERO_TICKS
+        self.get_logger().info(
+            f'maneuver done: measured final error {error:.3g} (m, rad) after '
+            f'{ex.replans} replans ({ex.corrections} final corrections)')
+        self._publish_status()
+
+    def _install(self, plan: Any, goal: np.ndarray, replans: int,
+                 corrections: int = 0) -> None:
+        ex = _Execution(plan=plan, goal=np.array(goal, dtype=float), replans=replans,
+                        corrections=corrections, ident=next(self._ids))
+        with self._lock:
+            old = self._execution
+            self._execution = ex
+            # The vehicle stands still here; this zero command, stamped on the timer
+            # grid at or before the first tick of the plan, also tells a lock-step
+            # simulator where the command stream starts.
+            self._publish_command(0.0, 0.0, self._scheduled_ns()[1])
+            self._state = EXECUTING
+            self._phase = 'tracking'
+            self._final_error = None
+            self._zero_ticks = 0
+            self._last_plan = plan
+            if old is not None:
+                old.hold_event.set()
+        self._visuals = (plan, np.array(goal, dtype=float), self._now_ns())
+        self._visual_trigger.trigger()  # published from the monitor group, off this path
+        self._publish_status()
+
+    def _on_visuals(self) -> None:
+        """Publish planned_path, planned_trajectory and markers of the latest plan."""
+        try:
+            pending, self._visuals = self._visuals, None
+            if pending is None:
+                return
+            plan, goal, stamp = pending
+            frame = str(self._values['frame_id'])
+            self._path_pub.publish(conversions.path_from_plan(plan, stamp, frame))
+            self._trajectory_pub.publish(conversions.trajectory_from_plan(plan, stamp, frame))
+            meas = self._latest
+            self._markers_pub.publish(conversions.markers_for(
+                None if meas is None else meas.zeta, float(self._values['hitch_length']),
+                frame, stamp, plan, goal))
+        except Exception as exc:  # visualisation must never stop execution
+            self.get_logger().error(f'publishing the plan failed: {exc!r}')
+
+    def _plan(self, start: np.ndarray, goal: np.ndarray, replan: bool = False) -> Any:
+        """Call the core planner with the node's parameters.
+
+        Automatic replans choose their duration from the limits (the ``duration``
+        parameter is for whole maneuvers), and last at least MIN_REPLAN_PERIODS
+        command periods (a short plan is tracked poorly by sampled commands).
+        """
+        v = self._values
+        duration = 0.0 if replan else float(v['duration'])
+        arguments = dict(mode=str(v['mode']), max_speed=float(v['max_speed']),
+                         max_yaw_rate=float(v['max_yaw_rate']),
+                         hitch_length=float(v['hitch_length']))
+        plan = make_plan(start, goal, duration=duration if duration > 0.0 else None,
+                         **arguments)
+        shortest = MIN_REPLAN_PERIODS * self._period_ns * 1e-9
+        if replan and float(plan.duration) < shortest:
+            plan = make_plan(start, goal, duration=shortest, **arguments)
+        return plan
+
+    # ------------------------------------------------------------------- control
+    def _on_tick(self) -> None:
+        try:
+            self._tick()
+        except Exception as exc:  # never let an exception escape a callback
+            self.get_logger().error(f'control tick failed: {exc!r}')
+            try:
+                self._fail(f'internal error in the control loop: {exc!r}')
+            except Exception:
+                pass
+
+    def _tick(self) -> None:
+        period = self._period_ns
+        with self._lock:
+            now, scheduled = self._scheduled_ns()
+            ex = self._execution
+            if ex is None or self._state != EXECUTING:
+                if self._zero_ticks > 0:
+                    self._zero_ticks -= 1
+                    self._publish_command(0.0, 0.0, now)
+                return
+            if ex.t0_ns is None:
+                ex.t0_ns = scheduled
+            k = int(round((scheduled - ex.t0_ns) / period))
+            if k < ex.last_k:
+                ex_reason = 'the clock jumped backwards'
+            else:
+                ex_reason = ''
+            if k == ex.last_k:
+                return  # the same grid point twice (timer jitter)
+            ex.last_k = k
+            stamp = ex.t0_ns + k * period
+            meas = self._latest
+            stale = self._stale_reason(meas, now)
+            if ex_reason or stale or meas is None:
+                failure = ex_reason or stale or 'no configuration'
+            else:
+                failure = ''
+            if not failure:
+                self._control_step(ex, meas, k, stamp, period)
+        if failure:
+            self._fail(failure)
+
+    def _control_step(self, ex: _Execution, meas: _Measurement, k: int, stamp: int,
+                      period: int) -> None:
+        """Publish the command for [stamp, stamp + period) (called with the lock held)."""
+        zeta = self._predict(meas, stamp)
+        if ex.hold:
+            self._hold(ex, zeta, stamp)
+            return
+        plan = ex.plan
+        duration = float(plan.duration)
+        dt = period * 1e-9
+        s0 = min(k * dt, duration)
+        if s0 >= duration - 1e-12:
+            self._settle(ex, meas, stamp)
+            return
+        reference = np.asarray(plan.configuration(s0), dtype=float)
+        deviation = float(np.max(np.abs(zeta - reference)))
+        self._tracking_error = deviation
+        threshold = float(self._values['replan_threshold'])
+        if deviation > threshold:
+            self._start_hold(ex, f'deviation {deviation:.3g} from the plan exceeds '
+                             f'replan_threshold {threshold:g}', replan=True)
+            self._hold(ex, zeta, stamp)
+            return
+        s1 = min(s0 + dt, duration)
+        scale = (s1 - s0) / dt
+        middle = 0.5 * (s0 + s1)
+        previous = self._history[-1][1:] if self._history else (0.0, 0.0)
+        hitch = float(self._values['hitch_length'])
+        try:
+            # Midpoint of the period, predicted with the previous command (the error of
+            # that guess is O(dt^2), which keeps the loop second-order accurate).
+            z_mid = rk4(zeta, previous[0], previous[1], 0.5 * dt, hitch)
+            w1, w2 = plan.feedback_commands(middle, z_mid)
+            v1, v2 = float(w1) * scale, float(w2) * scale
+        except ChartDomainError as exc:
+            self._start_hold(ex, f'configuration left the chart of the plan: {exc}',
+                             replan=True)
+            self._hold(ex, zeta, stamp)
+            return
+        if not (math.isfinite(v1) and math.isfinite(v2)):
+            raise ConfigurationError(f'non-finite command v1={v1!r}, v2={v2!r}')
+        self._publish_command(v1, v2, stamp)
+
+    def _settle(self, ex: _Execution, meas: _Measurement, stamp: int) -> None:
+        """Stand still after the plan; judge the end on a measurement taken after the stop.
+
+        Called with the lock held. A final error above ``goal_tolerance`` starts a
+        correction plan from the measured configuration (at most MAX_CORRECTIONS).
+        """
+        self._publish_command(0.0, 0.0, stamp)
+        if ex.settle_stamp is None:
+            ex.settle_stamp = stamp
+            self._phase = 'settling: waiting for a configuration measured after the stop'
+        if meas.stamp_ns < ex.settle_stamp:
+            return
+        error = float(np.max(np.abs(meas.zeta - ex.goal)))
+        self._tracking_error = error
+        tolerance = float(self._values['goal_tolerance'])
+        if tolerance <= 0.0 or error <= tolerance or ex.corrections >= MAX_CORRECTIONS:
+            self._finish(ex, meas.zeta)
+            return
+        ex.corrections += 1
+        self._start_hold(ex, f'final error {error:.3g} above goal_tolerance {tolerance:g} '
+                         f'(correction {ex.corrections} of at most {MAX_CORRECTIONS})',
+                         replan=True)
+        ex.freeze = np.array(meas.zeta, dtype=float)
+        ex.hold_event.set()
+        self._replan_trigger.trigger()
+
+    def _start_hold(self, ex: _Execution, reason: str, replan: bool) -> None:
+        if not ex.hold:
+            ex.hold = True
+            ex.hold_reason = reason
+            ex.replan_wanted = replan
+            self._phase = f'stopping: {reason}'
+            if replan:
+                self.get_logger().info(f'replanning: {reason}')
+
+    def _hold(self, ex: _Execution, zeta: np.ndarray, stamp: int) -> None:
+        """Command zero from ``stamp``; the first time, record where the vehicle stops."""
+        self._publish_command(0.0, 0.0, stamp)
+        if ex.freeze is None:
+            ex.freeze = np.array(zeta, dtype=float)
+            ex.hold_event.set()
+            if ex.replan_wanted:
+                self._replan_trigger.trigger()
+
+    def _on_configuration(self, msg: JointState) -> None:
+        try:
+            zeta = conversions.configuration_from_joint_state(msg, self._n)
+        except Exception as exc:  # ConfigurationError: the reason; others: a bug, logged
+            detail = str(exc) if isinstance(exc, ConfigurationError) else repr(exc)
+            self._config_rejected = detail
+            self._reject(f'configuration rejected: {detail}')
+            return
+        try:
+            now = self._now_ns()
+            stamp = conversions.time_to_ns(msg.header.stamp)
+            limit = int(max(float(self._values['stale_timeout']), 1.0) * 1e9)
+            if stamp == 0 or stamp > now + limit or now - stamp > limit:
+                if stamp != 0 and not self._warned_stamp:
+                    self.get_logger().warning(
+                        f'configuration stamps ({stamp * 1e-9:.3f} s) are not in this '
+                        f'node\'s time base ({now * 1e-9:.3f} s): using receipt times; '
+                        'check use_sim_time')
+                    self._warned_stamp = True
+                stamp = now
+            with self._lock:
+                self._latest = _Measurement(zeta, stamp, now, time.monotonic())
+        except Exception as exc:
+            self.get_logger().error(f'configuration callback failed: {exc!r}')
+
+    def _on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        try:
+            with self._lock:
+                ex = self._execution
+                was = ex is not None and self._state == EXECUTING
+                self._execution = None
+                self._state = IDLE
+                self._phase = 'cancelled' if was else 'waiting for a goal'
+                self._zero_ticks = ZERO_TICKS
+                if ex is not None:
+                    ex.hold_event.set()
+                self._publish_command(0.0, 0.0, self._now_ns())
+            if was:
+                self.get_logger().info('maneuver cancelled: zero velocity')
+            response.success = True
+            response.message = conversions.cancel_json(was)
+            self._publish_status()
+        except Exception as exc:
+            self.get_logger().error(f'cancel failed: {exc!r}')
+            response.success = False
+            response.message = conversions.error_json('InternalError', repr(exc), FAILED)
+        return response
+
+    # ------------------------------------------------------------------ planning
+    def _on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        try:
+            goal = self._values.get('goal')
+            if goal is None:
+                raise _PlanRefused('NoGoal', 'the goal parameter is not set: set it '
+                                   '(x, y, theta_0..theta_n) or publish on goal')
+            response.message = self._plan_and_execute(np.array(goal, dtype=float),
+                                                      '~/plan')
+            response.success = True
+        except _PlanRefused as exc:
+            response.success = False
+            response.message = self._refusal(exc.kind, str(exc))
+        except Exception as exc:  # never let an exception escape a callback
+            self.get_logger().error(f'~/plan failed: {exc!r}')
+            response.success = False
+            response.message = self._refusal('InternalError', repr(exc))
+        return response
+
+    def _refusal(self, kind: str, reason: str) -> str:
+        self._reject(f'plan refused: {reason}')
+        with self._lock:
+            state = self._state
+        return conversions.error_json(kind, reason, state)
+
+    def _on_goal(self, msg: JointState) -> None:
+        try:
+            goal = conversions.configuration_from_joint_state(msg, self._n, 'goal')
+        except ConfigurationError as exc:
+            self._reject(f'goal rejected: {exc}')
+            return
+        except Exception as exc:
+            self._reject(f'goal rejected: {exc!r}')
+            return
+        try:
+            result = self.set_parameters([Parameter('goal', value=[float(v) for v in goal])])
+            if not result[0].successful:
+                self._reject(f'goal rejected: {result[0].reason}')
+                return
+            # Goals faster than planning coalesce: only the latest one is planned for.
+            self._pending_goal = goal
+            self._goal_trigger.trigger()
+        except Exception as exc:
+            self.get_logger().error(f'goal callback failed: {exc!r}')
+
+    def _on_goal_trigger(self) -> None:
+        try:
+            goal, self._pending_goal = self._pending_goal, None
+            if goal is not None:
+                self._plan_and_execute(goal, 'goal topic')
+        except _PlanRefused as exc:
+            self._reject(f'plan for the new goal refused: {exc}')
+        except Exception as exc:
+            self.get_logger().error(f'planning for a new goal failed: {exc!r}')
+
+    def _stop_for_replan(self, reason: str) -> Optional[np.ndarray]:
+        """Stop a running maneuver and return where the vehicle stopped (None: idle)."""
+        with self._lock:
+            ex = self._execution
+            if ex is None or self._state != EXECUTING:
+                return None
+            self._start_hold(ex, reason, replan=False)
+            ex.replan_wanted = False
+            event = ex.hold_event
+        wait = 2.0 + float(self._values['stale_timeout'])
+        if not event.wait(timeout=wait):
+            self._fail(f'could not stop the maneuver within {wait:g} s (no control tick: '
+                       'is the clock running?)')
+            raise _PlanRefused('Timeout', 'no control tick to stop the running maneuver')
+        with self._lock:
+            if self._execution is not ex or ex.freeze is None:
+                raise _PlanRefused('Preempted', 'the running maneuver ended meanwhile: '
+                                   + (self._last_error or self._state))
+            return np.array(ex.freeze)
+
+    def _plan_and_execute(self, goal: np.ndarray, origin: str) -> str:
+        """Plan from the current configuration to ``goal`` and start executing.
+
+        Returns the ``~/plan`` response JSON; raises :class:`_PlanRefused`.
+        """
+        start = self._stop_for_replan(f'new request from {origin}')
+        preempted = start is not None
+        if start is None:
+            with self._lock:
+                meas = self._latest
+                stale = self._stale_reason(meas, self._now_ns())
+            if stale or meas is None:
+                raise _PlanRefused('NoConfiguration' if meas is None else 'StaleConfiguration',
+                                   stale or 'no configuration')
+            start = np.array(meas.zeta)
+        try:
+            plan = self._plan(start, goal)
+            message = conversions.plan_response_json(plan, preempted)
+        except TrailerPlannerError as exc:
+            if preempted:
+                self._fail(f'replanning for {origin} failed: {exc}')
+            raise _PlanRefused(type(exc).__name__, str(exc)) from None
+        except ValueError as exc:
+            if preempted:
+                self._fail(f'replanning for {origin} failed: {exc}')
+            raise _PlanRefused('InvalidPlan', str(exc)) from None
+        self._install(plan, goal, 0)
+        self.get_logger().info(
+            f'executing a {plan.duration:.3f} s plan ({len(plan.segments)} segments, '
+            f'{len(plan.singular_crossings)} singular crossings) from {origin}'
+            + (' (preempted the running maneuver)' if preempted else ''))
+        return message
+
+    def _on_replan(self) -> None:
+        try:
+            with self._lock:
+                ex = self._execution
+                if ex is None or not ex.replan_wanted or ex.freeze is None:
+                    return
+                ex.replan_wanted = False
+                start, goal, replans = np.array(ex.freeze), ex.goal, ex.replans + 1
+                corrections = ex.corrections
+                reason = ex.hold_reason
+            if replans > MAX_REPLANS:
+                self._fail(f'gave up after {MAX_REPLANS} replans (last: {reason})')
+                return
+            if float(np.max(np.abs(start - goal))) <= GOAL_REACHED:
+                self._finish(ex, start)
+                return
+            try:
+                plan = self._plan(start, goal, replan=True)
+            except (TrailerPlannerError, ValueError) as exc:
+                self._fail(f'replanning failed ({reason}): {exc}')
+                return
+            with self._lock:
+                if self._execution is not ex:
+                    return  # cancelled or preempted meanwhile
+            self._install(plan, goal, replans, corrections)
+        except Exception as exc:
+            self.get_logger().error(f'replanning failed: {exc!r}')
+            try:
+                self._fail(f'internal error while replanning: {exc!r}')
+            except Exception:
+                pass
+
+    # ---------------------------------------------------------------- monitoring
+    def _on_watchdog(self) -> None:
+        try:
+            with self._lock:
+                executing = self._state == EXECUTING
+                meas = self._latest
+            if executing:
+                timeout = float(self._values['stale_timeout'])
+                if meas is None or time.monotonic() - meas.received_wall > timeout:
+                    self._fail(self._stale_reason(meas, self._now_ns())
+                               or 'configuration is stale')
+            self._watchdog_count += 1
+            if self._watchdog_count % 4 == 0:
+                self._publish_status()
+                if meas is not None:
+                    with self._lock:
+                        plan = self._last_plan
+                        ex = self._execution
+                    self._markers_pub.publish(conversions.markers_for(
+                        meas.zeta, float(self._values['hitch_length']),
+                        str(self._values['frame_id']), self._now_ns(), plan,
+                        None if ex is None else ex.goal))
+        except Exception as exc:
+            self.get_logger().error(f'watchdog failed: {exc!r}')
+
+    def status_values(self) -> dict:
+        """Return the current status fields (as published on ``status``)."""
+        with self._lock:
+            ex = self._execution
+            meas = self._latest
+            goal = ex.goal if ex is not None else self._values.get('goal')
+            progress = 1.0 if self._state == DONE else 0.0
+            elapsed = 0.0
+            duration = 0.0
+            if ex is not None:
+                duration = float(ex.plan.duration)
+                if ex.t0_ns is not None and ex.last_k >= 0:
+                    elapsed = min(ex.last_k * self._period_ns * 1e-9, duration)
+                    progress = elapsed / duration if duration > 0 else 1.0
+            error_to_goal = float('nan')
+            if meas is not None and goal is not None:
+                error_to_goal = float(np.max(np.abs(meas.zeta - np.asarray(goal, float))))
+            return {
+                'state': self._state,
+                'phase': self._phase,
+                'progress': float(progress),
+                'tracking_error': float(self._tracking_error),
+                'error_to_goal': error_to_goal,
+                'final_error': (float('nan') if self._final_error is None
+                                else self._final_error),
+                'last_error': self._last_error,
+                'plan_duration': duration,
+                'elapsed': elapsed,
+                'replans': self._done_replans if ex is None else ex.replans,
+                'mode': str(self._values['mode']),
+                'trailers': self._n,
+            }
+
+    def _publish_status(self) -> None:
+        try:
+            values = self.status_values()
+            state = values.pop('state')
+            self._status_pub.publish(conversions.diagnostic_array(
+                f'{self.get_fully_qualified_name()}: execution', state, self._now_ns(),
+                values))
+        except Exception as exc:
+            self.get_logger().error(f'publishing status failed: {exc!r}')
+
+    @property
+    def state(self) -> str:
+        """Execution state: idle, executing, done or failed."""
+        with self._lock:
+            return self._state
+
+    def stop(self) -> None:
+        """Command zero velocity once (used at shutdown)."""
+        try:
+            self._cmd_pub.publish(conversions.twist_from_commands(0.0, 0.0, self._now_ns()))
+        except Exception:
+            pass
+
+
+def main(args: Optional[list] = None) -> int:
+    """Run the planner node (console script ``trailer_planner``)."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = TrailerPlannerNode()
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(f'trailer_planner: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
