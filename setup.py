@@ -51,7 +51,7 @@ setup(
     install_requires=['setuptools', 'numpy', 'scipy'],
     extras_require={
         'test': ['pytest', 'pytest-timeout', 'hypothesis', 'flake8', 'flake8-docstrings',
-                 'mypy', 'jsonschema'],
+                 'mypy', 'jsonschema', 'matplotlib'],
         'plot': ['matplotlib'],
         'bench': ['casadi'],
     },

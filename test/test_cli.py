@@ -122,12 +122,14 @@ def test_figure1_json_has_the_required_keys(figure1_json: dict) -> None:
                                    for s in doc['segments'])
     assert doc['segments'][0]['t_start'] == 0.0
     assert doc['segments'][-1]['t_end'] == pytest.approx(1.0, abs=1e-12)
-    # The goal lies on the singular locus θ2 − θ1 = π/2: the plan crosses it at joint 2.
+    # The goal lies on the singular locus θ2 − θ1 = π/2: the plan reaches it at joint 2
+    # (it may also cross it on the way).
     for crossing in doc['singular_crossings']:
         assert set(crossing) == {'joint', 't'}
         assert crossing['joint'] in (1, 2)
         assert 0.0 < crossing['t'] < doc['duration']
-    assert any(c['joint'] == 2 for c in doc['singular_crossings'])
+    last = doc['samples']['configuration'][-1]
+    assert abs(math.cos(last[4] - last[3])) < 1e-8
 
 
 def test_figure1_samples_start_and_end_exactly(figure1_json: dict) -> None:
@@ -323,7 +325,7 @@ def test_plot_of_figure1_with_json(tmp_path: object) -> None:
     """--plot and --json together: one JSON object and a PNG of Figure 1."""
     pytest.importorskip('matplotlib')
     target = os.path.join(str(tmp_path), 'figure1.png')
-    code, out, err = run(FIGURE1 + ['--mode', 'gentle', '--json', '--plot', target])
+    code, out, err = run(FIGURE1 + ['--mode', 'minimal', '--json', '--plot', target])
     assert code == 0, err
     assert one_object(out)['singular_crossings']
     assert os.path.getsize(target) > 10_000
