@@ -230,7 +230,7 @@ class _Parser1Line(argparse.ArgumentParser):
     """An argument parser whose errors raise :class:`CliError` instead of exiting."""
 
     def error(self, message: str) -> NoReturn:
-        """Raise the usage error (printed by :func:`main` as one line)."""
+        """Raise the usage error; :func:`main` prints it as one line."""
         raise CliError(message)
 
 
