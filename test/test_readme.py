@@ -37,3 +37,19 @@ def test_every_schema_entry_is_in_the_readme_and_back():
     rows = [line.split('|')[1].strip().strip('`') for line in block.splitlines()
             if line.startswith('| `')]
     assert set(rows) == names
+
+
+def test_rviz_config_shows_topics_the_planner_publishes():
+    yaml = __import__('yaml')
+    config = yaml.safe_load((ROOT / 'rviz' / 'trailer_planner.rviz').read_text())
+    document = json.loads((ROOT / 'msg_schemas' / 'interfaces.json').read_text())
+    planner = next(n for n in document['nodes'] if n['name'] == 'trailer_planner')
+    published = {t['name']: t['type'] for t in planner['topics']
+                 if t['direction'] == 'publishes'}
+    displays = config['Visualization Manager']['Displays']
+    shown = {d['Topic']['Value'].lstrip('/'): d['Class'] for d in displays if 'Topic' in d}
+    assert shown == {'markers': 'rviz_default_plugins/MarkerArray',
+                     'planned_path': 'rviz_default_plugins/Path'}
+    assert published['markers'] == 'visualization_msgs/msg/MarkerArray'
+    assert published['planned_path'] == 'nav_msgs/msg/Path'
+    assert config['Visualization Manager']['Global Options']['Fixed Frame'] == 'odom'
