@@ -34,7 +34,7 @@ __all__ = ['BaselineResult', 'MultipleShootingBaseline', 'simulate_open_loop',
 
 
 def trailer_rhs(n: int) -> ca.Function:
-    """The trailer vector field as a CasADi function ``f(ζ, v) -> ζ'``.
+    """Build the trailer vector field as a CasADi function ``f(ζ, v) -> ζ'``.
 
     Parameters
     ----------
@@ -177,7 +177,7 @@ class MultipleShootingBaseline:
         self.times = np.linspace(0.0, self.duration, self.intervals + 1)
 
     def warm_start(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """The initial guess: nodes on the straight line from start to goal.
+        """Return the initial guess: nodes on the straight line from start to goal.
 
         The controls are the constant ones that the straight line suggests: v1 the
         car's mean turn rate, v2 the displacement of the last axle projected on the

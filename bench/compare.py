@@ -128,7 +128,7 @@ class Case:
 
 # -- cases -----------------------------------------------------------------------------------
 def figure_cases() -> list[Case]:
-    """The paper's Figure 1 and Figure 2 problems (n = 2, T = 1)."""
+    """Return the paper's Figure 1 and Figure 2 problems (n = 2, T = 1)."""
     goal = (0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4)
     return [Case('figure1', 'figure', (0.0, 0.0, 0.0, 0.0, math.pi / 4), goal),
             Case('figure2', 'figure', (0.0, 0.0, 0.0, -math.pi / 4, 0.0), goal)]
@@ -269,7 +269,7 @@ def timed_runs(run: Callable[[], Any], repeats: int, budget: float,
 
 
 def _row(case: Case, method: str) -> dict[str, Any]:
-    """A result row with every field present (NaN / empty until filled)."""
+    """Return a result row with every field present (NaN / empty until filled)."""
     return {
         'case': case.name, 'kind': case.kind, 'n': case.trailers, 'singular': case.singular,
         'start': list(case.start), 'goal': list(case.goal), 'method': method,
@@ -427,7 +427,7 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _fmt(value: float, spec: str = '.3g') -> str:
-    """A number for the table; '—' for NaN."""
+    """Format a number for the table; '—' for NaN."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return '—'
     return format(value, spec)
@@ -462,7 +462,7 @@ def machine_info() -> dict[str, Any]:
 
 def build_table(rows: list[dict[str, Any]], machine: dict[str, Any],
                 settings: dict[str, Any]) -> str:
-    """The markdown report: targets, per-n summary, the figure rows, failures, machine.
+    """Render the markdown report: targets, per-n summary, the figure rows, failures, machine.
 
     Parameters
     ----------
@@ -573,7 +573,7 @@ def build_table(rows: list[dict[str, Any]], machine: dict[str, Any],
 
 
 def _jsonable(value: Any) -> Any:
-    """NaN and infinities to None, recursively, so the JSON is strict."""
+    """Turn NaN and infinities into None, recursively, so the JSON is strict."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
@@ -590,7 +590,7 @@ _BUILD_TIMES: dict[int, float] = {}
 
 
 def _baseline_for(n: int) -> Any:
-    """This process's baseline solver for n trailers, built on first use (not timed)."""
+    """Return this process's baseline solver for n trailers, built on first use (not timed)."""
     if n not in _BASELINES:
         from casadi_baseline import MultipleShootingBaseline
 

@@ -56,7 +56,7 @@ def test_baseline_reaches_two_trailer_goal_on_true_equations() -> None:
 def _fake_row(case: str, kind: str, n: int, method: str, *, success: bool = True,
               time: float = 1.0, effort: float = 10.0, returned: bool = True,
               reason: str = '') -> dict:
-    """A row shaped like compare.run_ours / run_baseline output."""
+    """Build a row shaped like compare.run_ours / run_baseline output."""
     return {'case': case, 'kind': kind, 'n': n, 'singular': '', 'start': [], 'goal': [],
             'method': method, 'returned': returned, 'success': success, 'reason': reason,
             'time': time, 'times': [time], 'final_error': 1e-12 if success else 1e-3,

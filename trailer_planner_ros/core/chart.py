@@ -54,8 +54,8 @@ from numpy.typing import ArrayLike
 
 from .errors import ChartDomainError, ConfigurationError, PatternError
 from .expr import Derivation, Graph, compile_graph, compile_source, emit_assignments, reachable
-from .kumpera_ruiz import kr_fields
-from .pattern import Pattern, validate_configuration
+from .kumpera_ruiz import kr_fields, normalize_singular
+from .pattern import MAX_MAGNITUDE, Pattern, all_finite, float_array, validate_configuration
 
 __all__ = ['Chart', 'ChartFunctions', 'chart_functions', 'universal_configuration',
            'JointMargin']
@@ -178,7 +178,6 @@ def _atom_level(name: str) -> int:
     return 0 if name in ('S0', 'C0') else int(name[1:])
 
 
-@functools.lru_cache(maxsize=None)
 def chart_functions(pattern: Pattern) -> ChartFunctions:
     """Build (once per pattern, then cached) the compiled chart formulas.
 
@@ -189,9 +188,20 @@ def chart_functions(pattern: Pattern) -> ChartFunctions:
     Returns
     -------
     ChartFunctions
+
+    Raises
+    ------
+    PatternError
+        ``pattern`` is not a :class:`Pattern` (checked before the cache, so that
+        unhashable arguments raise it too).
     """
     if not isinstance(pattern, Pattern):
         raise PatternError(f'expected a Pattern, got {type(pattern).__name__}')
+    return _chart_functions(pattern)
+
+
+@functools.lru_cache(maxsize=None)
+def _chart_functions(pattern: Pattern) -> ChartFunctions:
     started = time.perf_counter()
     n = pattern.trailers
     graph = Graph()
@@ -236,6 +246,11 @@ def chart_functions(pattern: Pattern) -> ChartFunctions:
     elapsed = time.perf_counter() - started
     return ChartFunctions(pattern, len(graph), core.size, elapsed, core.function, psi,
                           graph, outputs)
+
+
+#: The cache of :func:`chart_functions` (``cache_clear``, ``cache_info``).
+chart_functions.cache_clear = _chart_functions.cache_clear  # type: ignore[attr-defined]
+chart_functions.cache_info = _chart_functions.cache_info  # type: ignore[attr-defined]
 
 
 def _compile_psi(graph: Graph, pattern: Pattern, levels: list[tuple[int, int, int]]) -> object:
@@ -362,13 +377,22 @@ class Chart:
     # -- evaluation helpers --------------------------------------------------------------
     def _check(self, zeta: ArrayLike, name: str = 'configuration'
                ) -> np.ndarray:
-        z = np.asarray(zeta, dtype=float)
+        """Convert and check configurations (or KR coordinates, by ``name``).
+
+        Raises ConfigurationError on non-numbers, a last axis of the wrong length,
+        non-finite entries, and for configurations angles beyond
+        :data:`.pattern.MAX_MAGNITUDE` rad (their hitch differences would overflow).
+        """
+        z = float_array(zeta, name)
         if z.ndim == 0 or z.shape[-1] != self.dimension:
             raise ConfigurationError(
                 f'{name} must have {self.dimension} entries (x, y, theta_0..theta_'
                 f'{self.trailers}) for {self.trailers} trailers, got shape {z.shape}')
-        if not np.all(np.isfinite(z)):
+        if not all_finite(z):
             raise ConfigurationError(f'{name} has non-finite entries')
+        if name != 'KR coordinates' and z.size \
+                and not float(np.abs(z[..., 2:]).max()) <= MAX_MAGNITUDE:
+            raise ConfigurationError(f'{name} has angles beyond +-{MAX_MAGNITUDE:g} rad')
         return z
 
     def _atoms(self, z: np.ndarray) -> list:
@@ -406,8 +430,8 @@ class Chart:
             hitch = theta[i] - theta[i - 1]
             if self.pattern.singular[i - 1]:
                 nu, eta = float(levels[3 * (i - 1)]), float(levels[3 * (i - 1) + 1])
-                omega = hitch + math.atan(eta / nu) if nu != 0.0 and math.isfinite(nu) \
-                    else hitch
+                usable = nu != 0.0 and math.isfinite(nu) and math.isfinite(eta)
+                omega = hitch + math.atan(eta / nu) if usable else hitch
                 sheets.append(math.floor(omega / math.pi))
             else:
                 sheets.append(math.floor(hitch / math.pi + 0.5))
@@ -421,8 +445,8 @@ class Chart:
             if self.pattern.singular[i - 1]:
                 nu, eta = levels[3 * (i - 1)], levels[3 * (i - 1) + 1]
                 den = levels[3 * i + 2]  # μ_i = s_i ν_{i−1} + c_i η_{i−1}
-                with np.errstate(divide='ignore', invalid='ignore'):
-                    raw.append(den * np.sign(nu) / np.sqrt(nu * nu + eta * eta))
+                with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+                    raw.append(den * np.sign(nu) / np.hypot(nu, eta))
             else:
                 raw.append(atoms[2 + n + i - 1])
         margins = np.stack(np.broadcast_arrays(*[np.asarray(r, dtype=float) for r in raw]),
@@ -448,8 +472,16 @@ class Chart:
         return self._margins_from(z, self._atoms(z), self._evaluate(z))
 
     def min_margin(self, zeta: ArrayLike) -> JointMargin:
-        """Return the smallest margin over all joints (and all configurations of a batch)."""
+        """Return the smallest margin over all joints (and all configurations of a batch).
+
+        Raises
+        ------
+        ConfigurationError
+            Malformed configurations, or an empty batch.
+        """
         m = self.margins(zeta).reshape(-1, self.trailers + 1)
+        if m.size == 0:
+            raise ConfigurationError('min_margin of an empty batch of configurations')
         flat = int(np.argmin(m))
         return JointMargin(flat % (self.trailers + 1), float(m.reshape(-1)[flat]))
 
@@ -470,6 +502,17 @@ class Chart:
             raise ChartDomainError(
                 f'configuration is outside chart {self.pattern} at {_joint_name(joint)}'
                 f'{where}: margin {value:.3g}', joint=joint)
+        # Inside, but so close to the boundary that φ or the feedback overflow: blame
+        # the joint of the smallest margin.
+        for v in values:
+            finite = math.isfinite(v) if isinstance(v, float) else \
+                all_finite(np.asarray(v, dtype=float))
+            if not finite:
+                joint = int(np.argmin(margins.reshape(-1, self.trailers + 1).min(axis=0)))
+                raise ChartDomainError(
+                    f'configuration is numerically on the boundary of chart {self.pattern} '
+                    f'at {_joint_name(joint)}: its KR coordinates or feedback overflow '
+                    f'(smallest margin {float(np.min(margins)):.3g})', joint=joint)
 
     def phi(self, zeta: ArrayLike, check: bool = True) -> np.ndarray:
         """Evaluate the KR coordinates x = φ(ζ).
@@ -478,11 +521,19 @@ class Chart:
         ----------
         zeta : array_like, shape (..., n + 3)
         check : bool
-            Raise :class:`ChartDomainError` (naming the joint) outside the chart.
+            Raise :class:`ChartDomainError` (naming the joint) outside the chart, or
+            so close to its boundary that φ or the feedback overflow.
 
         Returns
         -------
         numpy.ndarray, shape (..., n + 3)
+
+        Raises
+        ------
+        ConfigurationError
+            Malformed configurations (see :meth:`margins`).
+        ChartDomainError
+            With ``check``, as above.
         """
         z = self._check(zeta)
         atoms = self._atoms(z)
@@ -530,16 +581,39 @@ class Chart:
 
     def inverse_feedback(self, zeta: ArrayLike, check: bool = True
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Evaluate (ν̂, η̂, μ̂) = (1/ν, −η/(μν), 1/μ) (inverse-feedback-transformation)."""
+        """Evaluate (ν̂, η̂, μ̂) = (1/ν, −η/(μν), 1/μ) (inverse-feedback-transformation).
+
+        With ``check=False`` the values at a chart boundary are infinite or NaN.
+        """
         nu, eta, mu = self.feedback(zeta, check)
-        return 1.0 / nu, -eta / (mu * nu), 1.0 / mu
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+            return 1.0 / nu, -eta / (mu * nu), 1.0 / mu
 
     def commands(self, zeta: ArrayLike, u1: float | np.ndarray,
                  u2: float | np.ndarray, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """Evaluate the car commands v1 = ν̂ u1 + η̂ u2, v2 = μ̂ u2 for KR controls (u1, u2)."""
+        """Evaluate the car commands v1 = ν̂ u1 + η̂ u2, v2 = μ̂ u2 for KR controls (u1, u2).
+
+        ``u1``, ``u2`` broadcast against the batch shape of ``zeta``. With
+        ``check=False`` the commands at a chart boundary are infinite or NaN.
+
+        Raises
+        ------
+        ConfigurationError
+            Malformed ``zeta``; ``u1``, ``u2`` not finite numbers or not broadcastable.
+        ChartDomainError
+            ``check`` and a configuration outside the chart.
+        """
         nu, eta, mu = self.feedback(zeta, check)
-        v2 = np.asarray(u2) / mu
-        v1 = (np.asarray(u1) - eta * v2) / nu
+        w1, w2 = float_array(u1, 'KR control u1'), float_array(u2, 'KR control u2')
+        if not (all_finite(w1) and all_finite(w2)):
+            raise ConfigurationError('KR controls u1, u2 must be finite')
+        try:
+            with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+                v2 = w2 / mu
+                v1 = (w1 - eta * v2) / nu
+        except ValueError as exc:
+            raise ConfigurationError(f'KR controls do not broadcast against the '
+                                     f'configurations: {exc}') from None
         return v1, v2
 
     def psi(self, x: ArrayLike) -> np.ndarray:
@@ -554,20 +628,31 @@ class Chart:
         -------
         numpy.ndarray, shape (..., n + 3)
             The unique preimage in the chart; angles on the base point's sheets.
+
+        Raises
+        ------
+        ConfigurationError
+            ``x`` is malformed or not finite, or so large that ψ overflows (a
+            non-finite configuration).
         """
         xs = self._check(x, name='KR coordinates')
+        zeta = None
         if xs.ndim == 1:
             try:
                 out = self.functions.psi_raw([float(v) for v in xs], self.sheets, _MathScalars)
-                return np.array(out, dtype=float)
-            except ZeroDivisionError:
-                xs = xs[None, :]
-                return self._psi_array(xs)[0]
-        return self._psi_array(xs)
+                zeta = np.array(out, dtype=float)
+            except (ZeroDivisionError, ValueError, OverflowError):
+                zeta = self._psi_array(xs[None, :])[0]
+        else:
+            zeta = self._psi_array(xs)
+        if not all_finite(zeta):
+            raise ConfigurationError('KR coordinates too large: psi overflows to a non-finite '
+                                     'configuration')
+        return zeta
 
     def _psi_array(self, xs: np.ndarray) -> np.ndarray:
         cols = [xs[..., k] for k in range(self.dimension)]
-        with np.errstate(divide='ignore', invalid='ignore'):
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
             out = self.functions.psi_raw(cols, self.sheets, _MathArrays)
         return np.stack(np.broadcast_arrays(*out), axis=-1)
 
@@ -621,7 +706,11 @@ class Chart:
         n = self.trailers
         function = self.functions.theta_derivatives()
         with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-            flat = function(*self._atoms(z))  # type: ignore[operator]
+            try:
+                flat = function(*self._atoms(z))  # type: ignore[operator]
+            except ZeroDivisionError:
+                # A pole at this point (float path): evaluate as a batch of one (inf/nan).
+                return self._theta_derivatives(z[None, :])[0]
         arr = np.stack(np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in flat]),
                        axis=-1) if z.ndim > 1 else np.array(flat, dtype=float)
         return arr.reshape(z.shape[:-1] + (n + 4, n + 1))
@@ -651,8 +740,17 @@ def universal_configuration(singular: Sequence[bool], y: ArrayLike) -> np.ndarra
     -------
     numpy.ndarray, shape (n + 3,)
         p, whose paper pattern :meth:`Pattern.at` is ('tan', singular).
+
+    Raises
+    ------
+    PatternError
+        ``singular`` is not a sequence of bools, or longer than
+        :data:`.pattern.MAX_TRAILERS`.
+    ConfigurationError
+        ``y`` is malformed (see :func:`.pattern.validate_configuration`), a singular
+        coordinate is not 0, or the construction overflows.
     """
-    flags = tuple(bool(s) for s in singular)
+    flags = normalize_singular(singular)
     point = validate_configuration(y, trailers=len(flags), name='KR point')
     for i, flag in enumerate(flags):
         if flag and point[i + 3] != 0.0:
@@ -668,12 +766,17 @@ def universal_configuration(singular: Sequence[bool], y: ArrayLike) -> np.ndarra
         hitch = np.diff(th)
         atoms = ([np.sin(th[:1]), np.cos(th[:1])] + [np.sin(hitch[k:k + 1]) for k in range(n)]
                  + [np.cos(hitch[k:k + 1]) for k in range(n)])
-        with np.errstate(divide='ignore', invalid='ignore'):
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
             values = functions.core(atoms)
-        nu, eta, mu = (float(np.asarray(v).reshape(-1)[0])
-                       for v in values[n + 1 + 3 * (i - 1): n + 1 + 3 * i])
-        if flags[i - 1]:
-            theta.append(theta[-1] + math.pi / 2)
-        else:
-            theta.append(theta[-1] + math.atan((mu * point[i + 2] - eta) / nu))
+            nu, eta, mu = (float(np.asarray(v).reshape(-1)[0])
+                           for v in values[n + 1 + 3 * (i - 1): n + 1 + 3 * i])
+            if flags[i - 1]:
+                theta.append(theta[-1] + math.pi / 2)
+            elif nu != 0.0:
+                theta.append(theta[-1] + math.atan((mu * point[i + 2] - eta) / nu))
+            else:
+                theta.append(math.nan)
+    if not all(math.isfinite(angle) for angle in theta):
+        raise ConfigurationError('KR point too large: constructing its configuration '
+                                 'overflows double precision')
     return np.array([point[0], point[1]] + theta)

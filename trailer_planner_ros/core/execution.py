@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .errors import ConfigurationError
-from .model import Trajectory, velocity
+from .model import Trajectory, check_samples, check_tolerances, integrate, raw_velocity
+from .pattern import validate_configuration
 from .plan import Plan
 
 __all__ = ['execute']
@@ -26,11 +26,11 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
     plan : Plan
     closed_loop : bool
     rtol, atol : float
-        :func:`scipy.integrate.solve_ivp` tolerances.
+        :func:`scipy.integrate.solve_ivp` tolerances (finite, rtol >= 100 ε, atol >= 0).
     start : array_like, shape (n + 3,), optional
         Initial state (default ``plan.start``).
     samples_per_segment : int
-        Output samples per segment (>= 2).
+        Output samples per segment (2..:data:`.model.MAX_SAMPLES`).
 
     Returns
     -------
@@ -42,9 +42,16 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
     ChartDomainError
         Closed loop: the state left the active segment's chart.
     ConfigurationError
-        The integration failed.
+        Malformed arguments (``plan`` not a Plan, a bad ``start``, tolerances or sample
+        count); the integration failed, diverged or needed more than
+        :data:`.model.MAX_EVALUATIONS` evaluations on a segment.
     """
-    z = np.array(plan.start if start is None else start, dtype=float)
+    if not isinstance(plan, Plan):
+        raise ConfigurationError(f'plan must be a Plan, got {type(plan).__name__}')
+    rtol, atol = check_tolerances(rtol, atol)
+    samples = check_samples(samples_per_segment, 'samples_per_segment')
+    z = validate_configuration(plan.start if start is None else start, plan.trailers,
+                               name='start configuration').copy()
     length = plan.hitch_length
     times, states = [np.array([0.0])], [z[None, :]]
     for segment in plan.segments:
@@ -54,19 +61,16 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
 
             def rhs(t: float, q: np.ndarray, seg=segment) -> np.ndarray:
                 v1, v2 = seg.feedback_commands(t, q, check=False)
-                return velocity(q, v1, v2, length)
+                return raw_velocity(q, v1, v2, length)
         else:
 
             def rhs(t: float, q: np.ndarray, seg=segment) -> np.ndarray:
                 v1, v2 = seg.commands(np.array(t))
-                return velocity(q, float(v1), float(v2), length)
-        t_eval = np.linspace(segment.t_start, segment.t_end, max(2, samples_per_segment))
-        sol = solve_ivp(rhs, (segment.t_start, segment.t_end), z, method='DOP853',
-                        t_eval=t_eval, rtol=rtol, atol=atol)
-        if not sol.success:
-            raise ConfigurationError(f'integration of segment at t = {segment.t_start:.3g} s '
-                                     f'failed: {sol.message}')
-        z = sol.y[:, -1].copy()
-        times.append(sol.t[1:])
-        states.append(sol.y.T[1:])
+                return raw_velocity(q, float(v1), float(v2), length)
+        t_eval = np.linspace(segment.t_start, segment.t_end, samples)
+        t, y = integrate(rhs, (segment.t_start, segment.t_end), z, t_eval, rtol, atol,
+                         what=f'integration of segment at t = {segment.t_start:.3g} s')
+        z = y[:, -1].copy()
+        times.append(t[1:])
+        states.append(y.T[1:])
     return Trajectory(np.concatenate(times), np.concatenate(states))

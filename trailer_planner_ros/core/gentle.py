@@ -1,64 +1,159 @@
-"""Gentle plans: least car-command effort among the exact polynomial solutions (issue 3).
+"""Gentle plans: low car-command effort among the exact polynomial solutions (issue 3).
 
 The minimal plan of paper §4–5 has exactly as many coefficients as end conditions and
 its commands can be violent: at T = 1 the car's yaw rate in the paper's Figure 1
 reaches thousands of rad/s because the path grazes the chart's boundary. With more
-coefficients than equations (u1 of degree d1, u2 of degree d2, shifted Chebyshev basis
-on [0, 1]) the exact solutions form a manifold, and we pick a point of least effort
+coefficients than equations (u1 of degree d1 = n + 7, u2 of degree 4, shifted
+Chebyshev basis on [0, 1]) the exact solutions form a manifold, and we look on it for
+a point of low
 
     E(c) = ∫_0^1 (v1(s)² + L² v2(s)²) ds,   v = inverse feedback at ψ(x(s; c)),
 
-subject to x(1; c) = q. The algorithm is a Gauss–Newton/Levenberg–Marquardt method on
-the manifold:
+subject to x(1; c) = q, keeping a margin to the chart's boundary and the hitches away
+from folding (|θ_i − θ_{i−1}| < π). The landscape has many local minima (plans with
+different cusps), so several seeds compete.
 
-1. Residuals r_k = √w_k (v1(s_k), L v2(s_k)) at the nodes s_k of an adaptive
-   Gauss–Legendre rule fitted to the current iterate (violent plans have sharp peaks),
-   so that E ≈ ‖r‖². Their Jacobian is exact: dx(s_k)/dc from the polynomial quadratures
-   (:meth:`.quadrature.EndpointMap.propagate`), dζ/dx = Dφ(ζ)⁻¹ from the chart's exact
-   Jacobian, and ∂(ν, η, μ)/∂ζ from the chart's compiled derivatives.
-2. A step δ = δ_p + Z y: δ_p the minimum-norm correction of the linearised end
-   conditions, Z an orthonormal basis of their null space, y the damped Gauss–Newton
-   step in that null space.
-3. The trial point is projected back onto x(1) = q by minimum-norm Newton steps
-   (:func:`.solver.project_to_endpoint`), so every accepted iterate is an exact plan.
-4. Accept when the effort, integrated adaptively for the trial itself, decreases and the smallest chart margin at the nodes does
-   not fall below ``min(margin_floor, current margin)``; otherwise raise the damping.
+Method
+------
+1. **Seeds.** The minimal solutions (exact as they are) and up to
+   :data:`GENERIC_SEEDS` (:data:`GENERIC_SEEDS_LARGE` from three trailers on) generic
+   starting vectors, drawn from a fixed random stream
+   (:func:`neutral_seeds`; u2 changes sign, i.e. the plan has cusps), made exact by
+   :meth:`GentleProblem.reach`. Every path inside the chart is the image under ψ of a
+   KR path and gentle ones have small KR coordinates, so each seed is first pulled
+   towards the smallest path, ∫ Σ_{j≥3} x_j² + ε (u1² + u2²) ds — a polynomial
+   problem that needs no chart evaluation (:class:`_SizeObjective`).
+2. **Objective.** ‖r‖² with r = (√w_k v1(s_k), √w_k L v2(s_k), √(ρ w_k) b(l_kj)): the
+   effort on an adaptive Gauss–Legendre rule (s_k, w_k) fitted to the iterate (violent
+   iterates have narrow peaks that a fixed rule would let the optimiser hide between
+   its nodes), plus a barrier b(l) = 1/l − 1 on every normalised limit l < 1 — the
+   joint margins over :data:`BARRIER_MARGIN` and the hitches' distances to ±π over
+   π − :data:`FOLD_BARRIER` (:class:`_EffortObjective`).
+3. **Exact derivatives, cheaply.** dx(s_k)/dc comes from the polynomial quadratures
+   (:meth:`.quadrature.EndpointMap.propagate`). The derivatives of the feedback
+   (ν, η, μ), of the margins and of the hitches with respect to x are taken by the
+   *complex step* through the chart's compiled ψ and feedback formulas (only
+   arithmetic, arctan, sin and cos, all analytic): one batched evaluation at
+   K (N − 2) complex points gives them to rounding, 2–4 times faster than the
+   compiled θ-derivatives.
+4. **Steps on the constraint manifold** (:func:`_run`). At an exact iterate c
+   (x(1) = q) with end-point Jacobian A, Z spans the null space of A; the
+   Levenberg–Marquardt step y minimises ‖r + J_r Z y‖² + λ ‖D y‖² (Marquardt's
+   scaling D, Nielsen's update of λ), and the trial c + Z y is projected back onto
+   x(1) = q (:meth:`GentleProblem.settle`: one Jacobian, then value-only chord
+   steps), so every accepted iterate is exact to 1e-12. A trial is judged on the
+   current point's rule, refined where it needs it; it is accepted when its objective
+   decreases, no margin falls below :data:`MARGIN_FLOOR` and no hitch passes
+   :data:`FOLD_LIMIT`.
+5. **Successive halving.** All seeds get a few steps, the better half more, and so on
+   (:data:`SCHEDULE`); the ranking extrapolates each plan's effort one round ahead
+   at its current rate of decrease, since plans that start worse often end better.
+6. **Fallback.** The result is the best, on the accurate adaptive effort, of the
+   finished plans and of the minimal solutions passed in — never worse than these —
+   preferring plans that do not fold a hitch.
 
-Iterations and wall time are bounded by the caller's arguments.
+Every loop is bounded by an iteration count (``max_iterations`` bounds the total) and
+by the caller's deadline; past the deadline the best exact plan so far is returned.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 import time
+from typing import Sequence
 
 import numpy as np
 from numpy.polynomial import chebyshev as cheb
+from numpy.polynomial import legendre
 
 from .chart import Chart
-from .errors import PlanningError, TrailerPlannerError
 from .kumpera_ruiz import u2_coordinate
 from .quadrature import PolynomialControls, endpoint_map
-from .segment import adaptive_rule
-from .solver import project_to_endpoint
+from .solver import TOLERANCE, residual_scale
 
-__all__ = ['GentleResult', 'gentle_controls', 'minimise_effort', 'neutral_seeds', 'pad_controls']
+__all__ = ['GentleResult', 'GentleProblem', 'gentle_controls', 'minimise_effort',
+           'neutral_seeds', 'pad_controls']
+
+#: Extra u1 degrees beyond the minimal n + 1, and the degree of u2.
+GENTLE_EXTRA_U1 = 6
+GENTLE_U2_DEGREE = 4
+
+#: Steps to make a seed exact: on u1 alone (u2 fixed), then on all coefficients.
+SLICE_ITERATIONS = 10
+REACH_ITERATIONS = 60
+
+#: Generic seeds made exact at most (up to two trailers; from three on, where every
+#: step costs several times more), and the largest |KR coordinate| of p, q for which
+#: they are tried.
+GENERIC_SEEDS = 6
+GENERIC_SEEDS_LARGE = 4
+MAX_SCALE = 1e4
+
+#: Generic seeds: how many are drawn, the random stream, and the amplitudes of u1 and u2.
+SEED_COUNT = 8
+SEED_STREAM = 20260
+SEED_AMPLITUDE = (3.0, 2.0)
+
+#: Steps of the size pull of every seed; effort steps of the successive-halving rounds
+#: (all seeds, then the better half, …) and of the last plan standing at least.
+SIZE_ITERATIONS = 12
+SCHEDULE = (6, 12, 24, 48)
+FINAL_ITERATIONS = 20
+
+#: Seeds whose effort exceeds this multiple of the leader's are dropped between rounds.
+PRUNE_RATIO = 100.0
+
+#: Weight ε of the controls in the size objective, and its Gauss–Legendre nodes.
+SIZE_CONTROL_WEIGHT = 1e-2
+SIZE_NODES = 24
+
+#: Margin below which the barrier acts, its weight relative to the seed's effort, and
+#: the hard floor no accepted step may cross (unless the iterate is already below).
+BARRIER_MARGIN = 0.08
+BARRIER_WEIGHT = 1.0
+MARGIN_FLOOR = 0.01
+
+#: |θ_i − θ_{i−1}| where the fold barrier starts, and the largest accepted one along a
+#: gentle path (π would fold the hitch: the planner refuses such plans).
+FOLD_BARRIER = 2.5
+FOLD_LIMIT = math.pi - 0.05
+
+#: Share of the time left before the caller's deadline that one gentle search may use.
+TIME_SHARE = 0.5
+
+#: Initial Levenberg–Marquardt damping (relative to the diagonal of the normal matrix).
+INITIAL_DAMPING = 1e-3
+
+#: Stop when an accepted step lowers the objective by less than this fraction, or when
+#: the undamped Gauss–Newton step promises less (a stationary point).
+STEP_TOLERANCE = 1e-5
+STATIONARY_TOLERANCE = 1e-4
+
+#: Relative tolerances of the working adaptive rule and of the final comparison.
+RULE_TOLERANCE = 1e-1
+EFFORT_TOLERANCE = 1e-6
+
+#: Panels and nodes (coarse; the fine rule has twice as many) of the adaptive rules.
+RULE_PANELS = 8
+RULE_NODES = 4
+RULE_MAX_PANELS = 96
 
 
 @dataclass(frozen=True, eq=False)
 class GentleResult:
-    """Outcome of :func:`minimise_effort`.
+    """Outcome of :func:`gentle_controls` / :func:`minimise_effort`.
 
     Attributes
     ----------
     controls : PolynomialControls
         Exact controls (end-point residual ≤ 1e-12 relative).
     effort : float
-        Unit-time effort at the quadrature nodes.
+        Unit-time effort ∫ (v1² + L² v2²) ds (adaptive quadrature).
     iterations : int
-        Accepted plus rejected steps.
+        Optimisation steps (accepted plus rejected) spent.
     min_margin : float
-        Smallest chart margin at the nodes.
+        Smallest chart margin found along the path.
     """
 
     controls: PolynomialControls
@@ -69,105 +164,686 @@ class GentleResult:
 
 def pad_controls(controls: PolynomialControls, u1_degree: int, u2_degree: int
                  ) -> PolynomialControls:
-    """The same polynomials with zero higher Chebyshev coefficients up to the given degrees."""
+    """Pad controls with zero Chebyshev coefficients up to the given degrees.
+
+    Coefficients above the given degrees are dropped (the polynomials change then).
+    """
     u1 = np.zeros(u1_degree + 1)
     u2 = np.zeros(u2_degree + 1)
-    u1[:controls.u1.size] = controls.u1[:u1_degree + 1]
-    u2[:controls.u2.size] = controls.u2[:u2_degree + 1]
+    u1[:min(controls.u1.size, u1.size)] = controls.u1[:u1_degree + 1]
+    u2[:min(controls.u2.size, u2.size)] = controls.u2[:u2_degree + 1]
     return PolynomialControls(u1, u2)
 
 
-class _Problem:
-    """Effort residuals of one chart, start, goal and control degrees."""
+class _Trig:
+    """numpy functions under the names the chart's generated ψ uses."""
+
+    pi = math.pi
+    arctan = staticmethod(np.arctan)
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+
+
+@dataclass(eq=False)
+class _Point:
+    """An evaluated exact coefficient vector.
+
+    ``effort`` is the quantity reported, ``objective`` the one minimised; ``s, w`` the
+    rule the residuals ``r`` and their Jacobian ``jr`` (filled on demand) live on;
+    ``damping`` the Levenberg–Marquardt parameter to resume a run with.
+    """
+
+    c: np.ndarray
+    effort: float
+    objective: float
+    margin: float
+    fold: float
+    s: np.ndarray
+    w: np.ndarray
+    edges: np.ndarray | None = None
+    vander: np.ndarray | None = None
+    damping: float | None = None
+    r: np.ndarray | None = None
+    jr: np.ndarray | None = None
+
+
+@dataclass(eq=False)
+class _Adapted:
+    """An adaptive integral: effort, penalty, final rule, panel edges, extremes."""
+
+    effort: float
+    penalty: float
+    s: np.ndarray
+    w: np.ndarray
+    edges: np.ndarray
+    margin: float
+    fold: float
+
+
+_COARSE = legendre.leggauss(4)
+_FINE = legendre.leggauss(8)
+
+
+def _adaptive_rule(integrand, tolerance: float, edges: np.ndarray | None,
+                   max_panels: int, stop_above: float = math.inf,
+                   max_rounds: int = 10) -> _Adapted | None:
+    """Adaptive composite Gauss–Legendre (4 and 8 nodes per panel) of effort + penalty.
+
+    Starts from the panel ``edges`` (default 8 equal panels) — a previous iterate's
+    panels make a warm start, usually accepted in one round — and halves every panel
+    whose two estimates differ by more than ``tolerance`` times the total, in
+    proportion to its width. Bounded by ``max_rounds`` and ``max_panels``; stops early
+    (None) when the running total exceeds ``stop_above``.
+    """
+    if edges is None:
+        edges = np.linspace(0.0, 1.0, 9)
+    lefts, widths = edges[:-1], np.diff(edges)
+    kept_s, kept_w, kept_e, kept_v = [], [], [], []
+    done = np.zeros(2)
+    margin, fold = math.inf, 0.0
+    cx, cw = _COARSE
+    fx, fw = _FINE
+    for round_index in range(max_rounds):
+        half = 0.5 * widths[:, None]
+        mids = lefts[:, None] + half
+        xs_c = (mids + half * cx).reshape(-1)
+        xs_f = (mids + half * fx).reshape(-1)
+        values = integrand(np.concatenate([xs_c, xs_f]))
+        if values is None:
+            return None
+        effort, penalty, low, high = values
+        margin, fold = min(margin, low), max(fold, high)
+        total_values = effort + penalty
+        split = xs_c.size
+        est_c = (total_values[:split].reshape(-1, cx.size) @ cw) * half[:, 0]
+        est_f = (total_values[split:].reshape(-1, fx.size) @ fw) * half[:, 0]
+        total = float(done.sum() + est_f.sum())
+        if not math.isfinite(total) or total > stop_above:
+            return None
+        bad = np.abs(est_f - est_c) > tolerance * abs(total) * widths
+        if round_index == max_rounds - 1 or \
+                len(kept_e) + lefts.size + np.count_nonzero(bad) > max_panels:
+            bad[:] = False
+        keep = ~bad
+        w_f = (half[keep] * fw).reshape(-1)
+        kept_s.append(xs_f.reshape(-1, fx.size)[keep].reshape(-1))
+        kept_w.append(w_f)
+        kept_e.extend(lefts[keep].tolist())
+        kept_v.append(np.stack([effort[split:].reshape(-1, fx.size)[keep].reshape(-1),
+                                penalty[split:].reshape(-1, fx.size)[keep].reshape(-1)]))
+        done += kept_v[-1] @ w_f
+        if not np.any(bad):
+            break
+        lefts = np.concatenate([lefts[bad], lefts[bad] + 0.5 * widths[bad]])
+        widths = np.concatenate([0.5 * widths[bad], 0.5 * widths[bad]])
+    s = np.concatenate(kept_s)
+    order = np.argsort(s)
+    return _Adapted(float(done[0]), float(done[1]), s[order], np.concatenate(kept_w)[order],
+                    np.append(np.sort(np.array(kept_e)), 1.0), margin, fold)
+
+
+class GentleProblem:
+    """Paths, chart values, end point and projection of one chart, p, q and degrees.
+
+    Parameters
+    ----------
+    chart : Chart
+        Chart of the segment (unit model).
+    p, q : numpy.ndarray, shape (N,)
+        Start and goal in KR coordinates.
+    u1_degree, u2_degree : int
+        Control degrees (d1 + d2 + 2 > N).
+    hitch_length : float
+        L (weights v2 in the effort).
+    """
 
     def __init__(self, chart: Chart, p: np.ndarray, q: np.ndarray, u1_degree: int,
-                 u2_degree: int, hitch_length: float, max_panels: int) -> None:
+                 u2_degree: int, hitch_length: float = 1.0) -> None:
         self.chart = chart
-        self.p = p
-        self.q = q
+        self.flags = chart.pattern.singular
+        self.p = np.asarray(p, dtype=float)
+        self.q = np.asarray(q, dtype=float)
         self.d1 = u1_degree
         self.d2 = u2_degree
-        self.emap = endpoint_map(chart.pattern.singular, u1_degree, u2_degree)
-        self.length = hitch_length
-        self.max_panels = max_panels
+        self.size = u1_degree + u2_degree + 2
+        self.dimension = self.p.size
+        self.emap = endpoint_map(self.flags, u1_degree, u2_degree)
+        self.length = float(hitch_length)
         self.top = max(self.emap.degrees)
+        self.scale = residual_scale(self.p, self.q)
+        # Hitch angles of the chart's base point, to measure folds as the planner does.
+        base_hitch = np.diff(chart.base[2:])
+        self._hitch_shift = (base_hitch + math.pi) % (2 * math.pi) - math.pi - base_hitch
+        # Complex-step directions: x3..xN (ψ and the feedback ignore x1, x2).
+        self._directions = np.arange(self.dimension - 2)
 
-    def _split(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return c[:self.d1 + 1], c[self.d1 + 1:]
+    # -- chart values along a path -----------------------------------------------------
+    def chart_values(self, x: np.ndarray, derivatives: bool = False
+                     ) -> tuple[np.ndarray, ...] | None:
+        """Feedback, margins and hitch angles at KR points x, shape (K, N).
 
-    def commands(self, c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, ...]:
-        """ζ, v1, v2, ν, η, μ, u1, u2 at normalised times s (values only)."""
-        c1, c2 = self._split(c)
-        coef = self.emap.coefficients(self.p, c1, c2)
-        x = np.moveaxis(cheb.chebval(2.0 * s - 1.0, coef.T), 0, -1)
-        zeta = self.chart.psi(x)
-        values = self.chart._evaluate(zeta)
-        nu, eta, mu = (np.broadcast_to(v, s.shape) for v in values[-3:])
-        u1 = cheb.chebval(2.0 * s - 1.0, c1)
-        u2 = cheb.chebval(2.0 * s - 1.0, c2)
+        Returns (fb (K, 3), margins (K, n + 1), fold (K,), limits (K, 2n + 1)) — fold
+        the largest |θ_i − θ_{i−1}| measured as the planner does, limits the margins
+        over :data:`BARRIER_MARGIN` and the hitches' distances π − |θ_i − θ_{i−1}|
+        over π − :data:`FOLD_BARRIER` (the barrier acts below 1) — and, with
+        ``derivatives``, also d fb / dx and d limits / dx with respect to x3..xN,
+        shapes (K, 3, N − 2) and (K, 2n + 1, N − 2), by the complex step. None when a
+        value is not finite.
+        """
+        k, dim = x.shape
+        n = dim - 3
+        step = 1e-30
+        if derivatives:
+            flat = np.repeat(x[:, None, :], dim - 2, axis=1).astype(complex)
+            flat[:, self._directions, self._directions + 2] += 1j * step
+            flat = flat.reshape(-1, dim)
+        else:
+            flat = x
+        functions = self.chart.functions
+        rows = flat.shape[0]
+        with np.errstate(all='ignore'):
+            zeta = functions.psi_raw([flat[:, j] for j in range(dim)], self.chart.sheets,
+                                     _Trig)
+            theta = zeta[2:]
+            hitch = [theta[i] - theta[i - 1] for i in range(1, n + 1)]
+            atoms = [np.sin(theta[0]), np.cos(theta[0])] + [np.sin(h) for h in hitch] \
+                + [np.cos(h) for h in hitch]
+            values = functions.core(atoms)
+            levels = values[n + 1:]
+            raw = [atoms[1] if self.chart.pattern.branch == 'tan' else atoms[0]]
+            for i in range(1, n + 1):
+                if self.flags[i - 1]:
+                    nu, eta = levels[3 * (i - 1)], levels[3 * (i - 1) + 1]
+                    sign = np.sign(np.real(nu))
+                    raw.append(levels[3 * i + 2] * sign / np.sqrt(nu * nu + eta * eta))
+                else:
+                    raw.append(atoms[2 + n + i - 1])
+            # Assemble into preallocated arrays (constant outputs broadcast).
+            kind = complex if derivatives else float
+            fb = np.empty((rows, 3), dtype=kind)
+            for column, value in enumerate(values[-3:]):
+                fb[:, column] = value
+            margins = np.empty((rows, n + 1), dtype=kind)
+            for column, value in enumerate(raw):
+                margins[:, column] = value * self.chart._parity[column]
+            # Limits for the barrier: the chart margins and the hitches' distances to
+            # the fold ±π, each divided by the level where its barrier starts.
+            limits = np.empty((rows, 2 * n + 1), dtype=kind)
+            limits[:, :n + 1] = margins / BARRIER_MARGIN
+            fold = np.zeros(rows)
+            for i, h in enumerate(hitch):
+                shifted = h + self._hitch_shift[i]
+                np.maximum(fold, np.abs(np.real(shifted)), out=fold)
+                limits[:, n + 1 + i] = (math.pi - np.sign(np.real(shifted)) * shifted) \
+                    / (math.pi - FOLD_BARRIER)
+            total = fb.sum() + limits.sum()
+        if not np.isfinite(total):
+            return None
+        if derivatives:
+            fb = fb.reshape(k, dim - 2, 3)
+            limits = limits.reshape(k, dim - 2, 2 * n + 1)
+            out = (fb[:, 0].real, limits[:, 0, :n + 1].real * BARRIER_MARGIN,
+                   fold.reshape(k, dim - 2)[:, 0], limits[:, 0].real,
+                   np.transpose(fb.imag, (0, 2, 1)) / step,
+                   np.transpose(limits.imag, (0, 2, 1)) / step)
+            if not (np.isfinite(out[4].sum()) and np.isfinite(out[5].sum())):
+                return None
+            return out
+        return fb, margins, fold, limits
+
+    def coefficients(self, controls: PolynomialControls) -> np.ndarray:
+        """Chebyshev coefficients of x(s), shape (N, L), for controls of any degrees."""
+        if controls.degrees == (self.d1, self.d2):
+            return self.emap.coefficients(self.p, controls.u1, controls.u2)
+        emap = endpoint_map(self.flags, *controls.degrees)
+        return emap.coefficients(self.p, controls.u1, controls.u2)
+
+    def commands(self, controls: PolynomialControls, coef: np.ndarray, s: np.ndarray,
+                 vander: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, ...] | None:
+        """v1, v2, margins, fold and limits (see :meth:`chart_values`) at times s.
+
+        ``vander`` (optional) is :func:`numpy.polynomial.chebyshev.chebvander` at
+        2 s − 1 of at least the degrees involved (a cache for a fixed rule).
+        """
+        width = max(coef.shape[1], controls.u1.size, controls.u2.size)
+        if vander is None or vander.shape[1] < width:
+            vander = cheb.chebvander(2.0 * s - 1.0, width - 1)
+        x = vander[:, :coef.shape[1]] @ coef.T
+        values = self.chart_values(x)
+        if values is None:
+            return None
+        fb, margins, fold, limits = values
+        v2 = vander[:, :controls.u2.size] @ controls.u2 / fb[:, 2]
+        v1 = (vander[:, :controls.u1.size] @ controls.u1 - fb[:, 1] * v2) / fb[:, 0]
+        return v1, v2, margins, fold, limits
+
+    def adaptive_effort(self, controls: PolynomialControls, tolerance: float,
+                        edges: np.ndarray | None = None, barrier_weight: float = 0.0,
+                        max_panels: int = 512, stop_above: float = math.inf
+                        ) -> _Adapted | None:
+        """Adaptive effort (and barrier) of any controls, see :func:`_adaptive_rule`.
+
+        None when a value is not finite or the objective exceeds ``stop_above``.
+        """
+        coef = self.coefficients(controls)
+
+        def integrand(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+            values = self.commands(controls, coef, s)
+            if values is None:
+                return None
+            v1, v2, margins, fold, limits = values
+            effort = v1 * v1 + (self.length * v2) ** 2
+            if barrier_weight > 0.0:
+                penalty = barrier_weight * np.sum(_barrier(limits)[0] ** 2, axis=1)
+            else:
+                penalty = np.zeros_like(effort)
+            return effort, penalty, float(np.min(margins)), float(np.max(fold))
+
+        return _adaptive_rule(integrand, tolerance, edges, max_panels, stop_above)
+
+    def grid_check(self, controls: PolynomialControls, samples: int = 257
+                   ) -> tuple[float, float]:
+        """(smallest margin, largest |hitch|) of any controls on a uniform grid."""
+        coef = self.coefficients(controls)
+        values = self.commands(controls, coef, np.linspace(0.0, 1.0, samples))
+        if values is None:
+            return -1.0, math.inf
+        return float(np.min(values[2])), float(np.max(values[3]))
+
+    def path_derivatives(self, c: np.ndarray, vander: np.ndarray) -> np.ndarray:
+        """Return x and dx/dc at the nodes of ``vander`` (K, top + 1), shape (K, N, 1 + m)."""
+        xs = self.emap.propagate(self.p, c[:self.d1 + 1], c[self.d1 + 1:], 2)
+        return np.stack([vander[:, :x.shape[1]] @ x.T for x in xs], axis=1)
+
+    def control_basis(self, vander: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """du1/dc and du2/dc at the nodes of ``vander``, each (K, m)."""
+        s = vander[:, 0]
+        du1 = np.zeros((s.size, self.size))
+        du1[:, :self.d1 + 1] = vander[:, :self.d1 + 1]
+        du2 = np.zeros((s.size, self.size))
+        du2[:, self.d1 + 1:] = vander[:, :self.d2 + 1]
+        return du1, du2
+
+    # -- end point ---------------------------------------------------------------------
+    def endpoint(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """x(1) − q and its Jacobian, shape (N, m)."""
+        x1, jac = self.emap.endpoint_jacobian(self.p, c[:self.d1 + 1], c[self.d1 + 1:], 2)
+        return x1 - self.q, jac
+
+    def project(self, c: np.ndarray, max_steps: int = 8, tolerance: float = TOLERANCE,
+                start: tuple[np.ndarray, np.ndarray] | None = None
+                ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Minimum-norm Newton steps (with halving) to x(1) = q.
+
+        Returns the vector with max |x(1) − q| ≤ ``tolerance`` · max(1, |p|, |q|) and the
+        end-point Jacobian there, or None when the residual stops decreasing or is not
+        small after ``max_steps`` steps. ``start`` is (x(1) − q, Jacobian) at c when
+        already known.
+        """
+        residual, jac = self.endpoint(c) if start is None else start
+        error = float(np.linalg.norm(residual))
+        bound = tolerance * self.scale
+        for _ in range(max_steps):
+            if not math.isfinite(error):
+                return None
+            if float(np.max(np.abs(residual))) <= bound:
+                return c, jac
+            step = np.linalg.lstsq(jac, residual, rcond=None)[0]
+            # Backtrack (halving, at most 6 times) until the residual decreases.
+            for _ in range(7):
+                trial = c - step
+                trial_residual, trial_jac = self.endpoint(trial)
+                trial_error = float(np.linalg.norm(trial_residual))
+                if trial_error < error:
+                    break
+                step = 0.5 * step
+            else:
+                return None
+            c, residual, jac, error = trial, trial_residual, trial_jac, trial_error
+        if float(np.max(np.abs(residual))) <= bound:
+            return c, jac
+        return None
+
+    def settle(self, c: np.ndarray, max_steps: int = 8
+               ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Newton–chord projection of a trial point onto x(1) = q, 1e-12 relative.
+
+        One end-point Jacobian A at c (the trial lies O(step²) off the manifold), then
+        chord steps −A⁺ r with its factorisation, one value-only propagation each,
+        while they at least halve the residual; :meth:`project` (full Newton) takes
+        over otherwise. Returns the exact vector and A — a Jacobian a chord step's
+        length away, good enough for the next null space — or None.
+        """
+        residual, jac = self.endpoint(c)
+        bound = TOLERANCE * self.scale
+        basis, triangle = np.linalg.qr(jac.T)
+        start, previous = c, math.inf
+        for _ in range(max_steps + 1):
+            error = float(np.max(np.abs(residual)))
+            if not math.isfinite(error) or error > 0.5 * previous:
+                break
+            if error <= bound:
+                return c, jac
+            start, previous = c, error
+            c = c - basis @ np.linalg.solve(triangle.T, residual)
+            residual = self.emap.endpoint(self.p, c[:self.d1 + 1], c[self.d1 + 1:]) - self.q
+        return self.project(start, 6)
+
+    def reach(self, c: np.ndarray, max_steps: int = REACH_ITERATIONS
+              ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Make any c exact; the exact vector and the end-point Jacobian there, or None.
+
+        1. Minimum-norm Newton on u1 alone, u2 fixed: with u2 fixed the end conditions
+           are polynomial in the u1 coefficients and for many patterns (every regular
+           one, one trailer, (S, R, …)) affine, solved by one step.
+        2. Levenberg–Marquardt on ‖x(1) − q‖² in all coefficients: the end-point
+           Jacobian of a KR system is very badly conditioned in its high-order
+           bracket directions, where damped least-squares steps are robust.
+        3. :meth:`project` polishes to 1e-12.
+
+        At most ``max_steps`` Jacobian evaluations in each of steps 1 and 2.
+        """
+        sliced = self._least_squares(c, SLICE_ITERATIONS, self.d1 + 1)
+        if sliced is not None:
+            exact = self.project(sliced, 6)
+            if exact is not None:
+                return exact
+        full = self._least_squares(c, max_steps, self.size)
+        return self.project(full, 6) if full is not None else None
+
+    def _least_squares(self, c: np.ndarray, max_steps: int, active: int
+                       ) -> np.ndarray | None:
+        """Drive x(1) − q to 1e-7 relative in the first ``active`` coefficients.
+
+        Each step tries the minimum-norm Newton step (kept when it divides the
+        residual by 2) and otherwise a Levenberg–Marquardt step (Nielsen's update).
+        """
+        c = np.array(c, dtype=float)
+        residual, jac = self.endpoint(c)
+        jac = jac[:, :active]
+        value = float(residual @ residual)
+        damping = 1e-3
+        growth = 2.0
+        for _ in range(max_steps):
+            if not math.isfinite(value):
+                return None
+            if float(np.max(np.abs(residual))) <= 1e-7 * self.scale:
+                return c
+            trial = c.copy()
+            trial[:active] -= np.linalg.lstsq(jac, residual, rcond=None)[0]
+            trial_residual, trial_jac = self.endpoint(trial)
+            trial_value = float(trial_residual @ trial_residual)
+            if math.isfinite(trial_value) and trial_value < 0.25 * value:
+                c, residual, jac, value = trial, trial_residual, trial_jac[:, :active], \
+                    trial_value
+                continue
+            normal = jac.T @ jac
+            gradient = jac.T @ residual
+            # Marquardt's scaling: damp each coefficient by its own curvature.
+            diag = np.maximum(np.diag(normal), 1e-12 * float(np.max(np.diag(normal))))
+            step = np.linalg.solve(normal + damping * np.diag(diag), -gradient)
+            trial = c.copy()
+            trial[:active] += step
+            trial_residual, trial_jac = self.endpoint(trial)
+            trial_value = float(trial_residual @ trial_residual)
+            if math.isfinite(trial_value) and trial_value < value:
+                predicted = -(2.0 * gradient @ step + step @ normal @ step)
+                gain = (value - trial_value) / predicted if predicted > 0.0 else 0.0
+                c, residual, jac, value = trial, trial_residual, trial_jac[:, :active], \
+                    trial_value
+                damping *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
+                growth = 2.0
+            else:
+                damping *= growth
+                growth *= 2.0
+                if damping > 1e16:
+                    return None
+        return c if float(np.max(np.abs(residual))) <= 1e-7 * self.scale else None
+
+    def controls(self, c: np.ndarray) -> PolynomialControls:
+        """Split a coefficient vector into controls."""
+        return PolynomialControls(c[:self.d1 + 1], c[self.d1 + 1:])
+
+
+class _EffortObjective:
+    """Effort on the iterate's adaptive rule plus the margin barrier (step 2)."""
+
+    def __init__(self, problem: GentleProblem, barrier_weight: float) -> None:
+        self.problem = problem
+        self.barrier_weight = barrier_weight
+
+    def point(self, c: np.ndarray, edges: np.ndarray | None = None,
+              stop_above: float = math.inf) -> _Point | None:
+        """Adaptive effort, margin, fold and objective of c (values only).
+
+        ``edges`` warm-starts the adaptive rule; None when the objective is not finite
+        or exceeds ``stop_above``.
+        """
+        pb = self.problem
+        adapted = pb.adaptive_effort(pb.controls(c), RULE_TOLERANCE, edges,
+                                     self.barrier_weight, RULE_MAX_PANELS, stop_above)
+        if adapted is None or not adapted.margin > 0.0:
+            return None
+        return _Point(c, adapted.effort, adapted.effort + adapted.penalty, adapted.margin,
+                      adapted.fold, adapted.s, adapted.w, adapted.edges)
+
+    def on_rule(self, c: np.ndarray, point: _Point) -> tuple[float, float, float] | None:
+        """(objective, margin, fold) of c on the rule of ``point`` (values only)."""
+        pb = self.problem
+        controls = pb.controls(c)
+        if point.vander is None:
+            point.vander = cheb.chebvander(2.0 * point.s - 1.0, pb.top)
+        values = pb.commands(controls, pb.coefficients(controls), point.s, point.vander)
+        if values is None:
+            return None
+        v1, v2, margins, fold, limits = values
+        value = v1 * v1 + (pb.length * v2) ** 2
+        if self.barrier_weight > 0.0:
+            value = value + self.barrier_weight * np.sum(_barrier(limits)[0] ** 2, axis=1)
+        return float(point.w @ value), float(np.min(margins)), float(np.max(fold))
+
+    def linearise(self, point: _Point) -> bool:
+        """Fill the residuals and their Jacobian on the point's rule; False if not finite."""
+        pb = self.problem
+        c = point.c
+        if point.vander is None:
+            point.vander = cheb.chebvander(2.0 * point.s - 1.0, pb.top)
+        stacked = pb.path_derivatives(c, point.vander)
+        values = pb.chart_values(stacked[..., 0], True)
+        if values is None:
+            return False
+        fb, _, _, limits, dfb_dx, dlimit_dx = values
+        nu, eta, mu = fb[:, 0], fb[:, 1], fb[:, 2]
+        du1, du2 = pb.control_basis(point.vander)
+        u1, u2 = du1 @ c, du2 @ c
         v2 = u2 / mu
         v1 = (u1 - eta * v2) / nu
-        return zeta, v1, v2, values
-
-    def effort(self, c: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, float]:
-        """Adaptive effort of c, the adapted rule (s, w) and the margin at its nodes."""
-        def integrand(s: np.ndarray) -> np.ndarray:
-            _, v1, v2, _ = self.commands(c, s)
-            return v1 ** 2 + (self.length * v2) ** 2
-
-        value, s, w = adaptive_rule(integrand, tolerance=1e-6, panels=8, nodes=4,
-                                    max_panels=self.max_panels)
-        zeta = self.chart.psi(np.moveaxis(cheb.chebval(
-            2.0 * np.linspace(0.0, 1.0, 65) - 1.0,
-            self.emap.coefficients(self.p, *self._split(c)).T), 0, -1))
-        margin = float(np.min(self.chart.margins(zeta)))
-        return value, s, w, margin
-
-    def residuals(self, c: np.ndarray, s: np.ndarray, w: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
-        """Residuals r (2K,) with ‖r‖² ≈ effort on the rule (s, w) and their Jacobian."""
-        c1, c2 = self._split(c)
-        root_w = np.sqrt(w)
-        xs = self.emap.propagate(self.p, c1, c2, 2)
-        vander = cheb.chebvander(2.0 * s - 1.0, self.top)
-        # Values and coefficient derivatives of x at the nodes: (K, N, 1 + m).
-        stacked = np.stack([vander[:, :x.shape[1]] @ x.T for x in xs], axis=1)
-        zeta = self.chart.psi(stacked[..., 0])
-        values = self.chart._evaluate(zeta)
-        nu, eta, mu = (np.broadcast_to(v, s.shape) for v in values[-3:])
-        v1_basis, v2_basis = vander[:, :self.d1 + 1], vander[:, :self.d2 + 1]
-        u1, u2 = v1_basis @ c1, v2_basis @ c2
-        v2 = u2 / mu
-        v1 = (u1 - eta * v2) / nu
-        r = np.concatenate([root_w * v1, root_w * self.length * v2])
-        dx = stacked[..., 1:]                                     # (K, N, m)
-        jac, grad = self.chart.jacobian_and_feedback_gradient(zeta)   # (K,N,N), (K,3,N)
-        # d(ν, η, μ)/dx = ∂(ν, η, μ)/∂ζ · Dφ⁻¹, then chain with dx/dc.
-        dfb_dx = np.linalg.solve(np.transpose(jac, (0, 2, 1)),
-                                 np.transpose(grad, (0, 2, 1))).transpose(0, 2, 1)
-        dfb = dfb_dx @ dx                                         # (K, 3, m)
-        m = c.size
-        du1 = np.zeros((s.size, m))
-        du1[:, :self.d1 + 1] = v1_basis
-        du2 = np.zeros((s.size, m))
-        du2[:, self.d1 + 1:] = v2_basis
-        dnu, deta, dmu = dfb[:, 0], dfb[:, 1], dfb[:, 2]
+        dx = stacked[:, 2:, 1:]                                      # (K, N − 2, m)
+        dnu, deta, dmu = np.moveaxis(dfb_dx @ dx, 1, 0)              # each (K, m)
         dv2 = du2 / mu[:, None] - (v2 / mu)[:, None] * dmu
         dv1 = (du1 - deta * v2[:, None] - eta[:, None] * dv2) / nu[:, None] \
             - (v1 / nu)[:, None] * dnu
-        jr = np.concatenate([root_w[:, None] * dv1, root_w[:, None] * self.length * dv2])
-        return r, jr
+        root_w = np.sqrt(point.w)
+        parts_r = [root_w * v1, root_w * pb.length * v2]
+        parts_j = [root_w[:, None] * dv1, root_w[:, None] * pb.length * dv2]
+        barrier, slope = _barrier(limits)
+        if self.barrier_weight > 0.0 and np.any(slope):
+            # Barrier rows √(ρ w_k) b(l_kj) and their Jacobian (db/dl) (dl/dx) (dx/dc).
+            weight = math.sqrt(self.barrier_weight) * root_w[:, None]
+            dlimit = dlimit_dx @ dx                                  # (K, 2n + 1, m)
+            parts_r.append((weight * barrier).reshape(-1))
+            parts_j.append(((weight * slope)[..., None] * dlimit).reshape(-1, pb.size))
+        point.r = np.concatenate(parts_r)
+        point.jr = np.concatenate(parts_j)
+        return bool(np.all(np.isfinite(point.jr)))
 
-    def endpoint(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.emap.endpoint_jacobian(self.p, c[:self.d1 + 1], c[self.d1 + 1:], 2)
+
+def _barrier(limits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """b(l) = max(0, 1 / l − 1) and db/dl for normalised limits l.
+
+    Below l = 0.1 the barrier continues along its tangent, so that it stays finite
+    for a hitch already past the fold (l ≤ 0) and pulls it back.
+    """
+    low = limits < 1.0
+    safe = np.where(low, np.maximum(limits, 0.1), 1.0)
+    value = np.where(low, 1.0 / safe - 1.0, 0.0)
+    slope = np.where(low, -1.0 / safe ** 2, 0.0)
+    return value + slope * np.minimum(limits - 0.1, 0.0), slope
+
+
+class _SizeObjective:
+    """∫ Σ_{j≥3} x_j² + ε (u1² + u2²) ds on a fixed rule: a polynomial problem (step 1)."""
+
+    def __init__(self, problem: GentleProblem, nodes: int = SIZE_NODES,
+                 control_weight: float = SIZE_CONTROL_WEIGHT) -> None:
+        self.problem = problem
+        t, w = legendre.leggauss(nodes)
+        self.s = 0.5 * (t + 1.0)
+        self.w = 0.5 * w
+        self.vander = cheb.chebvander(t, problem.top)
+        self.eps = control_weight
+        self.du1, self.du2 = problem.control_basis(self.vander)
+
+    def _stacked(self, c: np.ndarray, mode: int) -> np.ndarray:
+        pb = self.problem
+        xs = pb.emap.propagate(pb.p, c[:pb.d1 + 1], c[pb.d1 + 1:], mode)
+        return np.stack([self.vander[:, :x.shape[1]] @ x.T for x in xs], axis=1)
+
+    def point(self, c: np.ndarray, edges: np.ndarray | None = None,
+              stop_above: float = math.inf) -> _Point | None:
+        """Evaluate the size of the path of c (the rule is fixed: ``edges`` is ignored)."""
+        x = self._stacked(c, 0)[:, 2:, 0]
+        u1, u2 = self.du1 @ c, self.du2 @ c
+        value = float(self.w @ (np.sum(x * x, axis=1) + self.eps * (u1 * u1 + u2 * u2)))
+        if not math.isfinite(value):
+            return None
+        return _Point(c, value, value, 1.0, 0.0, self.s, self.w)
+
+    def on_rule(self, c: np.ndarray, point: _Point) -> tuple[float, float, float] | None:
+        """(objective, 1, 0) of c: the rule is fixed."""
+        trial = self.point(c)
+        return None if trial is None else (trial.objective, 1.0, 0.0)
+
+    def linearise(self, point: _Point) -> bool:
+        """Residuals √w_k x_j(s_k), √(ε w_k) u(s_k) and their Jacobian."""
+        stacked = self._stacked(point.c, 2)[:, 2:]
+        root_w = np.sqrt(self.w)[:, None]
+        root_e = math.sqrt(self.eps)
+        point.r = np.concatenate([(root_w * stacked[..., 0]).reshape(-1),
+                                  root_e * root_w[:, 0] * (self.du1 @ point.c),
+                                  root_e * root_w[:, 0] * (self.du2 @ point.c)])
+        point.jr = np.concatenate([(root_w[..., None] * stacked[..., 1:]).reshape(
+            -1, self.problem.size), root_e * root_w * self.du1, root_e * root_w * self.du2])
+        return bool(np.all(np.isfinite(point.jr)))
+
+
+@dataclass(eq=False)
+class _Entry:
+    """A seed in the successive halving: its point, Jacobian, objective and state."""
+
+    point: _Point
+    jac: np.ndarray
+    objective: _EffortObjective
+    done: bool = False
+    before: float = math.inf
+
+    @property
+    def outlook(self) -> float:
+        """The effort extrapolated one round ahead, E (E / E_before)² (step 2)."""
+        effort = self.point.effort
+        if self.done or not math.isfinite(self.before) or self.before <= 0.0:
+            return effort
+        return effort * min(1.0, effort / self.before) ** 2
+
+
+def _same_rule(a: _Point, b: _Point) -> bool:
+    """Whether two points were evaluated on the same quadrature rule."""
+    return a.s is b.s or (a.s.size == b.s.size and bool(np.array_equal(a.s, b.s)))
+
+
+def _null_space(jac: np.ndarray) -> np.ndarray:
+    """Orthonormal basis (m, m − N) of the null space of a full-rank (N, m) Jacobian."""
+    q_full, _ = np.linalg.qr(jac.T, mode='complete')
+    return q_full[:, jac.shape[0]:]
+
+
+def _run(objective: _EffortObjective | _SizeObjective, point: _Point, jac: np.ndarray,
+         max_iterations: int, deadline: float, floor: float = MARGIN_FLOOR
+         ) -> tuple[_Point, np.ndarray, int, bool]:
+    """Levenberg–Marquardt on x(1) = q from an exact, evaluated point (step 4).
+
+    Returns the best point, the end-point Jacobian there, the steps spent (accepted
+    plus rejected, at most ``max_iterations``) and whether the run stopped by itself
+    (converged or stalled) rather than on the step bound or the deadline.
+    """
+    problem = objective.problem
+    damping = INITIAL_DAMPING if point.damping is None else point.damping
+    growth = 2.0
+    iterations = 0
+    linearised = point.jr is not None or objective.linearise(point)
+    stopped = not linearised
+    while linearised and iterations < max_iterations and time.perf_counter() < deadline:
+        iterations += 1
+        # Damped Gauss–Newton step in the null space of the end-point Jacobian, with
+        # Marquardt's scaling by the diagonal of the reduced normal matrix.
+        null = _null_space(jac)
+        jz = point.jr @ null
+        gradient = jz.T @ point.r
+        hessian = jz.T @ jz
+        # Stationary: even the undamped Gauss–Newton step promises almost nothing.
+        promise = float(gradient @ np.linalg.lstsq(hessian, gradient, rcond=1e-12)[0])
+        if promise < STATIONARY_TOLERANCE * point.objective:
+            stopped = True
+            break
+        diag = np.diag(hessian)
+        diag = np.maximum(diag, 1e-12 * max(float(diag.max()), 1e-300))
+        y = np.linalg.solve(hessian + damping * np.diag(diag), -gradient)
+        predicted = -(2.0 * gradient @ y + y @ hessian @ y)
+        if not predicted > 0.0:
+            stopped = True
+            break
+        # Project the trial point back onto x(1) = q and judge it on the current
+        # point's rule, refined where the trial needs it; after a refinement the
+        # current point is judged on the refined rule too (the rules' errors cancel).
+        settled = problem.settle(point.c + null @ y)
+        projected = settled[0] if settled is not None else None
+        trial = objective.point(projected, point.edges) if projected is not None else None
+        reference = None
+        if trial is not None:
+            if _same_rule(point, trial):
+                reference = point.objective
+            else:
+                again = objective.on_rule(point.c, trial)
+                reference = again[0] if again is not None else None
+        if trial is not None and reference is not None and trial.objective < reference \
+                and trial.margin >= min(floor, point.margin) \
+                and trial.fold <= max(FOLD_LIMIT, point.fold) \
+                and objective.linearise(trial):
+            gain = (reference - trial.objective) / predicted
+            decrease = (reference - trial.objective) / reference
+            damping *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
+            growth = 2.0
+            point, jac = trial, settled[1]
+            if decrease < STEP_TOLERANCE:
+                stopped = True
+                break
+        else:
+            damping *= growth
+            growth *= 2.0
+            if damping > 1e10:
+                stopped = True
+                break
+    point.damping = damping
+    return point, jac, iterations, stopped
 
 
 def minimise_effort(chart: Chart, p: np.ndarray, q: np.ndarray,
                     initial: PolynomialControls, *, u1_degree: int, u2_degree: int,
-                    hitch_length: float = 1.0, max_iterations: int = 40,
-                    deadline: float = float('inf'), margin_floor: float = 0.05,
-                    max_panels: int = 48, tolerance: float = 1e-7) -> GentleResult:
-    """Least-effort exact controls from ``initial`` (see the module docstring).
+                    hitch_length: float = 1.0, max_iterations: int = FINAL_ITERATIONS,
+                    deadline: float = float('inf'), margin_floor: float = MARGIN_FLOOR
+                    ) -> GentleResult | None:
+    """Low-effort exact controls from one starting point (steps 2–4 of the module doc).
 
     Parameters
     ----------
@@ -180,154 +856,192 @@ def minimise_effort(chart: Chart, p: np.ndarray, q: np.ndarray,
     u1_degree, u2_degree : int
         Degrees of the optimised controls; d1 + d2 + 2 > N.
     hitch_length : float
-        L in m (weights v2 in the effort).
+        L (weights v2 in the effort).
     max_iterations : int
-        Bound on Gauss–Newton steps (accepted or rejected).
+        Bound on Levenberg–Marquardt steps (accepted or rejected).
     deadline : float
         :func:`time.perf_counter` value after which the best iterate is returned.
     margin_floor : float
-        Steps may not push the node margin below ``min(margin_floor, current)``.
-    max_panels : int
-        Largest number of panels of the adaptive effort quadrature (8 nodes each).
-    tolerance : float
-        Stop when a step lowers the effort by less than this fraction.
-
-    Raises
-    ------
-    PlanningError
-        ``initial`` cannot be projected onto the end conditions.
-    """
-    problem = _Problem(chart, p, q, u1_degree, u2_degree, hitch_length, max_panels)
-    flags = chart.pattern.singular
-    controls = project_to_endpoint(flags, p, q, pad_controls(initial, u1_degree, u2_degree),
-                                   max_iterations=20)
-    c = controls.vector
-    effort, s, w, margin = problem.effort(c)
-    if not np.isfinite(effort):
-        raise PlanningError('initial gentle-plan guess has non-finite effort')
-    r, jr = problem.residuals(c, s, w)
-    damping = 1e-3 * max(1.0, effort)
-    iterations = 0
-    m = c.size
-    n_eq = p.size
-    while iterations < max_iterations and time.perf_counter() < deadline:
-        iterations += 1
-        # Step 2: minimum-norm correction plus a damped step in the null space.
-        residual, a = problem.endpoint(c)
-        residual = residual - q
-        q_full, r_tri = np.linalg.qr(a.T, mode='complete')
-        basis, null = q_full[:, :n_eq], q_full[:, n_eq:]
-        delta_p = -basis @ np.linalg.solve(r_tri[:n_eq].T, residual)
-        jz = jr @ null
-        rhs = -(jz.T @ (r + jr @ delta_p))
-        y = np.linalg.solve(jz.T @ jz + damping * np.eye(m - n_eq), rhs)
-        trial = c + delta_p + null @ y
-        # Step 3: project the trial point back onto x(1) = q.
-        try:
-            projected = project_to_endpoint(
-                flags, p, q, PolynomialControls.from_vector(trial, u1_degree),
-                max_iterations=8).vector
-        except PlanningError:
-            damping *= 5.0
-            if damping > 1e12:
-                break
-            continue
-        effort_new, s_new, w_new, margin_new = problem.effort(projected)
-        # Step 4: accept (true, adaptively integrated decrease) or damp.
-        if np.isfinite(effort_new) and effort_new < effort and \
-                margin_new >= min(margin_floor, margin):
-            gain = (effort - effort_new) / effort
-            c, effort, s, w, margin = projected, effort_new, s_new, w_new, margin_new
-            damping = max(damping / 4.0, 1e-12)
-            if gain < tolerance:
-                break
-            r, jr = problem.residuals(c, s, w)
-        else:
-            damping *= 5.0
-            if damping > 1e12:
-                break
-    return GentleResult(PolynomialControls.from_vector(c, u1_degree), effort, iterations,
-                        margin)
-
-
-#: Extra u1 degrees (beyond the minimal n + 1) and the u2 degree of gentle plans.
-GENTLE_EXTRA_U1 = 6
-GENTLE_U2_DEGREE = 2
-
-#: Gauss–Newton steps of the scouting run from each seed, and of the final run.
-SCOUT_ITERATIONS = 8
-FINAL_ITERATIONS = 80
-
-#: Gentle steps may not push the chart margin below this (unless already below).
-MARGIN_FLOOR = 0.01
-
-
-def neutral_seeds(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray, u1_degree: int,
-                  u2_degree: int) -> list[PolynomialControls]:
-    """Exact starting points whose u2 changes sign (plans with cusps).
-
-    u2 = (q_j − p_j) + β T_1(2s − 1) for a few β, u1 from the minimum-norm projection
-    onto x(1) = q; j is the u2-coordinate. Seeds that do not project are skipped.
-    """
-    j = u2_coordinate(flags)
-    span = max(1.0, float(np.max(np.abs(q - p))))
-    out = []
-    for beta in (1.0, -1.0, 2.0, -2.0):
-        u1 = np.zeros(u1_degree + 1)
-        u1[0] = q[-1] - p[-1]
-        u2 = np.zeros(u2_degree + 1)
-        u2[0] = q[j] - p[j]
-        u2[1] = beta * span
-        try:
-            out.append(project_to_endpoint(flags, p, q, PolynomialControls(u1, u2),
-                                           max_iterations=30))
-        except TrailerPlannerError:
-            continue
-    return out
-
-
-def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
-                    minimal: list[PolynomialControls], *, hitch_length: float = 1.0,
-                    deadline: float = float('inf')) -> GentleResult | None:
-    """The gentle plan of one segment: scout every seed briefly, then finish the best.
-
-    Parameters
-    ----------
-    chart : Chart
-    p, q : numpy.ndarray, shape (N,)
-        Start and goal in KR coordinates.
-    minimal : list of PolynomialControls
-        Minimal solutions (may be empty, e.g. in the abnormal case).
-    hitch_length : float
-    deadline : float
-        :func:`time.perf_counter` value bounding the whole search.
+        Steps may not push the margin below ``min(margin_floor, current)``.
 
     Returns
     -------
     GentleResult or None
-        None when no seed could be made exact.
+        None when ``initial`` cannot be projected onto x(1) = q or evaluated.
+    """
+    problem = GentleProblem(chart, p, q, u1_degree, u2_degree, hitch_length)
+    start = problem.reach(pad_controls(initial, u1_degree, u2_degree).vector)
+    if start is None:
+        return None
+    first = _EffortObjective(problem, 0.0).point(start[0])
+    if first is None:
+        return None
+    objective = _EffortObjective(problem, BARRIER_WEIGHT * first.effort)
+    first = objective.point(start[0])
+    if first is None:
+        return None
+    point, _, iterations, _ = _run(objective, first, start[1], max_iterations, deadline,
+                                   margin_floor)
+    return GentleResult(problem.controls(point.c), point.effort, iterations, point.margin)
+
+
+def neutral_seeds(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray, u1_degree: int,
+                  u2_degree: int, count: int | None = None) -> list[np.ndarray]:
+    """Deterministic starting vectors [u1, u2] (not exact) whose u2 changes sign.
+
+    u1 = a_0 + Σ_k a_k T_k(2s − 1), u2 = b_0 + Σ_k b_k T_k(2s − 1) with a_0, b_0 such
+    that ∫ u1 = q_N − p_N and ∫ u2 = q_j − p_j (j the u2-coordinate): the two
+    coordinates they drive already match. a_k, b_k (k ≥ 1) are drawn from a fixed
+    random stream with amplitudes :data:`SEED_AMPLITUDE` / k: generic controls, since
+    the end-point Jacobian at controls with few terms is singular. ``count`` vectors
+    (default :data:`SEED_COUNT`).
+    """
+    count = SEED_COUNT if count is None else count
+    j = u2_coordinate(flags)
+    rng = np.random.default_rng(SEED_STREAM)
+    out = []
+    for _ in range(count):
+        u1 = rng.normal(size=u1_degree + 1) * SEED_AMPLITUDE[0] / np.arange(1, u1_degree + 2)
+        u2 = rng.normal(size=u2_degree + 1) * SEED_AMPLITUDE[1] / np.arange(1, u2_degree + 2)
+        # ∫_0^1 T_k(2s − 1) ds is 1/(1 − k²) for even k and 0 for odd k.
+        u1[0] = q[-1] - p[-1] - u1[1:] @ _chebyshev_means(u1_degree)[1:]
+        u2[0] = q[j] - p[j] - u2[1:] @ _chebyshev_means(u2_degree)[1:]
+        out.append(np.concatenate([u1, u2]))
+    return out
+
+
+def _chebyshev_means(degree: int) -> np.ndarray:
+    """∫_0^1 T_k(2s − 1) ds for k = 0..degree: 1 / (1 − k²) for even k, 0 for odd k."""
+    means = np.zeros(degree + 1)
+    even = np.arange(0, degree + 1, 2)
+    means[even] = 1.0 / (1.0 - even * even)
+    return means
+
+
+def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
+                    minimal: Sequence[PolynomialControls], *, hitch_length: float = 1.0,
+                    deadline: float = float('inf'), max_iterations: int | None = None
+                    ) -> GentleResult | None:
+    """Plan one segment gently (see the module docstring).
+
+    Parameters
+    ----------
+    chart : Chart
+        Chart of the segment (unit model).
+    p, q : numpy.ndarray, shape (N,)
+        Start and goal in KR coordinates.
+    minimal : sequence of PolynomialControls
+        Exact minimal solutions (may be empty, e.g. in the abnormal case): fallbacks.
+    hitch_length : float
+        L (weights v2 in the effort).
+    deadline : float
+        :func:`time.perf_counter` value bounding the search; it uses at most
+        :data:`TIME_SHARE` of the time left, then returns the best exact plan found
+        so far.
+    max_iterations : int, optional
+        Bound on all optimisation steps together (default: the module's constants).
+
+    Returns
+    -------
+    GentleResult or None
+        None when no seed could be made exact and no minimal solution is given.
     """
     flags = chart.pattern.singular
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
     d1, d2 = len(flags) + 1 + GENTLE_EXTRA_U1, GENTLE_U2_DEGREE
-    seeds = list(minimal) + neutral_seeds(flags, p, q, d1, d2)
-    trials = []
-    for seed in seeds:
-        if time.perf_counter() > deadline:
+    budget = math.inf if max_iterations is None else max(0, int(max_iterations))
+    # The search is anytime: it takes a share of the time left, so that the planner
+    # keeps time for via points, further segments and its checks.
+    now = time.perf_counter()
+    if math.isfinite(deadline) and deadline > now:
+        deadline = now + TIME_SHARE * (deadline - now)
+    spent = 0
+    problem = GentleProblem(chart, p, q, d1, d2, hitch_length)
+    size = _SizeObjective(problem)
+
+    def steps(wanted: int) -> int:
+        return int(min(wanted, budget - spent))
+
+    # Step 1: exact seeds — the minimal solutions (padded, exact as they are) and
+    # generic starting vectors made exact — each pulled towards a small KR path.
+    # KR coordinates beyond MAX_SCALE mean a configuration at the very edge of the
+    # chart: no smooth plan is to be found there, only the minimal solutions compete.
+    seeds: list[tuple[np.ndarray, np.ndarray]] = []
+    starts = [pad_controls(m, d1, d2).vector for m in minimal
+              if m.degrees[0] <= d1 and m.degrees[1] <= d2]
+    generic = neutral_seeds(flags, p, q, d1, d2) if problem.scale <= MAX_SCALE else []
+    found = 0
+    wanted = GENERIC_SEEDS if len(flags) <= 2 else GENERIC_SEEDS_LARGE
+    for index, vector in enumerate(starts + generic):
+        if time.perf_counter() > deadline or spent >= budget:
             break
-        try:
-            trials.append(minimise_effort(chart, p, q, seed, u1_degree=d1, u2_degree=d2,
-                                          hitch_length=hitch_length, deadline=deadline,
-                                          max_iterations=SCOUT_ITERATIONS,
-                                          margin_floor=MARGIN_FLOOR))
-        except PlanningError:
+        if index >= len(starts) and found >= wanted:
+            break
+        start = problem.reach(vector) if index >= len(starts) else problem.project(vector)
+        point = size.point(start[0]) if start is not None else None
+        if point is None:
             continue
-    if not trials:
+        found += index >= len(starts)
+        point, jac, used, _ = _run(size, point, start[1], steps(SIZE_ITERATIONS), deadline)
+        spent += used
+        seeds.append((point.c, jac))
+
+    # Step 2: successive halving on the effort. Every seed gets a few steps, the
+    # better half goes on with more steps, and so on until one is left, which is
+    # finished. After a few steps the effort alone is a poor guide (plans that start
+    # worse often end better), so the halving ranks by the effort extrapolated one
+    # round ahead at the round's rate of decrease, E (E / E_before)²: quickly
+    # improving plans are kept, plans settling on a plateau are dropped.
+    pool: list[_Entry] = []
+    for c, jac in seeds:
+        first = _EffortObjective(problem, 0.0).point(c)
+        if first is None:
+            continue
+        objective = _EffortObjective(problem, BARRIER_WEIGHT * first.effort)
+        point = objective.point(c)
+        if point is not None:
+            pool.append(_Entry(point, jac, objective))
+    pool.sort(key=lambda entry: entry.point.effort)
+    finished: list[_Point] = [entry.point for entry in pool
+                              if entry.point.effort > PRUNE_RATIO * pool[0].point.effort]
+    pool = pool[:len(pool) - len(finished)]
+    for round_steps in SCHEDULE:
+        if not pool:
+            break
+        if len(pool) == 1:
+            round_steps = max(round_steps, FINAL_ITERATIONS)
+        for entry in pool:
+            entry.before = entry.point.effort
+            if entry.done or time.perf_counter() > deadline or spent >= budget:
+                continue
+            entry.point, entry.jac, used, entry.done = _run(
+                entry.objective, entry.point, entry.jac, steps(round_steps), deadline)
+            spent += used
+        if len(pool) == 1:
+            break
+        pool.sort(key=lambda entry: entry.outlook)
+        # Keep the better half, without those hopelessly behind the leader.
+        leader = min(entry.point.effort for entry in pool)
+        keep = [entry for entry in pool[:(len(pool) + 1) // 2]
+                if entry.point.effort <= PRUNE_RATIO * leader]
+        finished += [entry.point for entry in pool if entry not in keep]
+        pool = keep
+    finished += [entry.point for entry in pool]
+
+    # Step 4: the best of the finished plans and of the minimal solutions on the
+    # accurate adaptive effort, preferring plans that do not fold a hitch.
+    candidates = [problem.controls(point.c)
+                  for point in sorted(finished, key=lambda item: item.effort)[:2]]
+    ranked = []
+    for controls in candidates + list(minimal):
+        adapted = problem.adaptive_effort(controls, EFFORT_TOLERANCE)
+        if adapted is None:
+            continue
+        grid_margin, fold = problem.grid_check(controls)
+        ranked.append((max(fold, adapted.fold) >= math.pi, adapted.effort,
+                       min(adapted.margin, grid_margin), controls))
+    if not ranked:
         return None
-    best = min(trials, key=lambda result: result.effort)
-    try:
-        best = minimise_effort(chart, p, q, best.controls, u1_degree=d1, u2_degree=d2,
-                               hitch_length=hitch_length, deadline=deadline,
-                               max_iterations=FINAL_ITERATIONS, margin_floor=MARGIN_FLOOR)
-    except PlanningError:
-        pass
-    return best
+    _, effort, margin, controls = min(ranked, key=lambda item: (item[0], item[1]))
+    return GentleResult(controls, effort, spent, margin)

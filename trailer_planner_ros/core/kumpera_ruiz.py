@@ -33,8 +33,8 @@ from typing import Sequence, Union
 
 import numpy as np
 
-from .errors import PatternError
-from .pattern import Pattern
+from .errors import ConfigurationError, PatternError
+from .pattern import MAX_TRAILERS, Pattern, float_array
 
 __all__ = [
     'SingularLike',
@@ -72,15 +72,24 @@ def normalize_singular(singular: SingularLike) -> tuple[bool, ...]:
     Raises
     ------
     PatternError
-        When ``singular`` is not a sequence, or one entry is not a bool.
+        When ``singular`` is not a sequence, one entry is not a bool, or there are
+        more than :data:`.pattern.MAX_TRAILERS` joints.
     """
     if isinstance(singular, Pattern):
         return singular.singular
-    if isinstance(singular, tuple) and all(type(flag) is bool for flag in singular):
-        return singular
     if isinstance(singular, (str, bytes)) or not hasattr(singular, '__len__'):
         raise PatternError(
             f'singular flags must be a sequence of bools (one per joint), got {singular!r}')
+    try:
+        count = len(singular)
+    except TypeError:
+        raise PatternError(f'singular flags must be a sequence of bools (one per joint), '
+                           f'got {singular!r}') from None
+    if count > MAX_TRAILERS:
+        raise PatternError(f'{count} singular flags (joints) given; at most {MAX_TRAILERS} '
+                           f'trailers are supported')
+    if isinstance(singular, tuple) and all(type(flag) is bool for flag in singular):
+        return singular
     flags = []
     for i, flag in enumerate(singular):
         if not isinstance(flag, (bool, np.bool_)):
@@ -139,13 +148,26 @@ def kr_fields(singular: SingularLike, x: np.ndarray) -> tuple[np.ndarray, np.nda
     ------
     PatternError
         When the last axis of ``x`` is not n + 3.
+    ConfigurationError
+        When ``x`` is not numbers or not finite, or κ2 overflows.
     """
     flags = normalize_singular(singular)
-    x = np.asarray(x, dtype=float)
+    x = float_array(x, 'KR points x')
     dim = len(flags) + 3
     if x.ndim == 0 or x.shape[-1] != dim:
         raise PatternError(f'pattern with {len(flags)} joints needs points with {dim} KR '
                            f'coordinates on the last axis, got shape {x.shape}')
+    if not np.all(np.isfinite(x)):
+        raise ConfigurationError('KR points x have non-finite entries')
+    with np.errstate(over='ignore', invalid='ignore'):
+        kappa1, kappa2 = _kr_fields(flags, x)
+    if not np.all(np.isfinite(kappa2)):
+        raise ConfigurationError('kappa2 overflows at these KR points (products of huge '
+                                 'coordinates)')
+    return kappa1, kappa2
+
+
+def _kr_fields(flags: tuple[bool, ...], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     kappa1 = np.zeros_like(x)
     kappa1[..., -1] = 1.0
     # Pfaff–Darboux form κ2³ = ∂/∂x1 + x3 ∂/∂x2 (0-based slots 0, 1).
@@ -181,11 +203,28 @@ def kr_velocity(singular: SingularLike, x: np.ndarray, u1: np.ndarray,
     Returns
     -------
     numpy.ndarray, shape (..., N)
+
+    Raises
+    ------
+    PatternError
+        When the last axis of ``x`` is not n + 3.
+    ConfigurationError
+        Non-numeric or non-finite ``x``, ``u1``, ``u2``, shapes that do not broadcast,
+        or an overflowing velocity.
     """
     kappa1, kappa2 = kr_fields(singular, x)
-    u1 = np.asarray(u1, dtype=float)[..., None]
-    u2 = np.asarray(u2, dtype=float)[..., None]
-    return kappa1 * u1 + kappa2 * u2
+    u1 = float_array(u1, 'u1')[..., None]
+    u2 = float_array(u2, 'u2')[..., None]
+    if not (np.all(np.isfinite(u1)) and np.all(np.isfinite(u2))):
+        raise ConfigurationError('controls u1, u2 must be finite')
+    try:
+        with np.errstate(over='ignore', invalid='ignore'):
+            out = kappa1 * u1 + kappa2 * u2
+    except ValueError as exc:
+        raise ConfigurationError(f'x, u1 and u2 do not broadcast: {exc}') from None
+    if not np.all(np.isfinite(out)):
+        raise ConfigurationError('the KR velocity overflows at these points and controls')
+    return out
 
 
 def kappa2_polynomials(singular: SingularLike) -> tuple[Polynomial, ...]:
@@ -298,8 +337,28 @@ def time_degrees(singular: SingularLike, u1_degree: int, u2_degree: int) -> tupl
     Returns
     -------
     tuple of int, length N
+
+    Raises
+    ------
+    ConfigurationError
+        A degree that is not an integer >= 0.
     """
-    return _time_degrees(normalize_singular(singular), int(u1_degree), int(u2_degree))
+    return _time_degrees(normalize_singular(singular), check_degree(u1_degree, 'u1_degree'),
+                         check_degree(u2_degree, 'u2_degree'))
+
+
+def check_degree(value: object, name: str) -> int:
+    """Return ``value`` as an int if it is an integer >= 0, else raise ConfigurationError."""
+    if isinstance(value, (bool, np.bool_)):
+        raise ConfigurationError(f'{name} must be an integer >= 0, got {value!r}')
+    try:
+        integer = int(value)  # type: ignore[call-overload]
+        ok = integer == value and integer >= 0
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
+        raise ConfigurationError(f'{name} must be an integer >= 0, got {value!r}')
+    return integer
 
 
 @lru_cache(maxsize=None)

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 from .errors import ConfigurationError, PatternError
 
 __all__ = ['Pattern', 'SINGULAR_TOLERANCE', 'MAX_TRAILERS', 'MAX_MAGNITUDE',
-           'validate_configuration', 'float_array']
+           'validate_configuration', 'float_array', 'all_finite']
 
 #: Default tolerance (rad) within which a hitch angle counts as exactly ±π/2 when a
 #: pattern is read off a configuration.
@@ -119,6 +119,9 @@ class Pattern:
         if not parts:
             raise PatternError('pattern text is empty; expected e.g. "tan,R,S"')
         branch, letters = parts[0], parts[1:]
+        if len(letters) > MAX_TRAILERS:
+            raise PatternError(f'pattern text has {len(letters)} joints; at most '
+                               f'{MAX_TRAILERS} trailers are supported')
         flags = []
         for i, letter in enumerate(letters):
             if letter not in ('R', 'S'):
@@ -204,6 +207,13 @@ def float_array(values: object, name: str, error: type = ConfigurationError,
     except (TypeError, ValueError, OverflowError) as exc:
         raise error(f'{name} must be numbers (real, not text): {exc}') from None
     return arr
+
+
+def all_finite(values: np.ndarray) -> bool:
+    """Whether every entry of a float array is finite (fast for 0-d and small arrays)."""
+    if values.size <= 16:       # the scalar paths: a Python loop beats a ufunc call
+        return all(map(math.isfinite, values.ravel().tolist()))
+    return bool(np.isfinite(values).all())
 
 
 def validate_configuration(zeta: ArrayLike, trailers: int | None = None,

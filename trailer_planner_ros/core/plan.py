@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigurationError
+from .pattern import float_array
 from .segment import Segment
 
 __all__ = ['Plan', 'Crossing', 'Samples']
@@ -103,18 +104,32 @@ class Plan:
         return self.segments[-1].t_end
 
     def _times(self, t: Any) -> np.ndarray:
-        times = np.asarray(t, dtype=float)
+        times = float_array(t, 'plan evaluation times')
         if not np.all(np.isfinite(times)):
             raise ConfigurationError('plan evaluation times must be finite')
         return np.clip(times, 0.0, self.duration)
+
+    @staticmethod
+    def _time(t: Any) -> float:
+        """One plan time in s as a finite float (ConfigurationError otherwise)."""
+        times = float_array(t, 'plan time')
+        if times.shape != () or not math.isfinite(float(times)):
+            raise ConfigurationError(f'plan time must be one finite number of s, got {t!r}')
+        return float(times)
 
     def _segment_index(self, times: np.ndarray) -> np.ndarray:
         ends = np.array([seg.t_end for seg in self.segments[:-1]])
         return np.searchsorted(ends, times, side='right')
 
     def segment_at(self, t: float) -> Segment:
-        """Return the segment that is active at time t (s)."""
-        return self.segments[int(self._segment_index(self._times(t)))]
+        """Return the segment that is active at time t (s, one number, clipped to [0, T]).
+
+        Raises
+        ------
+        ConfigurationError
+            ``t`` is not one finite number.
+        """
+        return self.segments[int(self._segment_index(self._times(self._time(t))))]
 
     def _gather(self, t: Any, method: str, width: int | None) -> Any:
         times = self._times(t)
@@ -137,6 +152,10 @@ class Plan:
             else:
                 results[mask] = value
         shape = np.shape(times)
+        if results is None:     # no times at all (an empty array)
+            if width is None:
+                return np.zeros(shape), np.zeros(shape)
+            return np.zeros(shape + (width,))
         if isinstance(results, tuple):
             return tuple(r.reshape(shape) for r in results)
         return results.reshape(shape + (width,))
@@ -166,18 +185,19 @@ class Plan:
         Raises
         ------
         ConfigurationError
-            Malformed ``zeta``.
+            Malformed ``zeta`` or ``t`` (not one finite number).
         ChartDomainError
             ``zeta`` is outside the active segment's chart.
         """
-        z = np.asarray(zeta, dtype=float)
+        time_s = self._time(t)
+        z = float_array(zeta, 'measured configuration')
         if z.shape != (self.trailers + 3,) or not np.all(np.isfinite(z)):
             raise ConfigurationError(
                 f'measured configuration must be {self.trailers + 3} finite numbers, got '
                 f'shape {z.shape}')
-        if float(t) >= self.duration:
+        if time_s >= self.duration:
             return 0.0, 0.0
-        return self.segment_at(float(t)).feedback_commands(float(t), z)
+        return self.segment_at(time_s).feedback_commands(time_s, z)
 
     def sample(self, rate: float) -> Samples:
         """Sample the plan at ``rate`` Hz, including t = 0 and t = T.
@@ -187,12 +207,14 @@ class Plan:
         ConfigurationError
             ``rate`` not positive and finite, or more than 10⁷ samples.
         """
-        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+        if not (isinstance(rate, (int, float, np.integer, np.floating))
+                and not isinstance(rate, bool) and math.isfinite(rate) and rate > 0):
             raise ConfigurationError(f'sample rate must be a positive number of Hz, got {rate!r}')
-        count = int(math.floor(self.duration * rate + 1e-9)) + 1
-        if count > 10_000_000:
+        estimate = self.duration * float(rate)
+        if not estimate < 10_000_000:
             raise ConfigurationError(f'sampling {self.duration:.3g} s at {rate} Hz would give '
-                                     f'{count} samples (more than 10^7)')
+                                     f'{estimate + 1:.3g} samples (more than 10^7)')
+        count = int(math.floor(estimate + 1e-9)) + 1
         t = np.arange(count) / float(rate)
         if self.duration - t[-1] > 1e-12:
             t = np.append(t, self.duration)

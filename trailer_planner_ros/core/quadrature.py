@@ -33,8 +33,9 @@ from numpy.polynomial import chebyshev as cheb
 from numpy.polynomial import Chebyshev, Polynomial
 
 from .errors import ConfigurationError, PatternError
-from .kumpera_ruiz import (SingularLike, kappa2_factors, kr_velocity, normalize_singular,
-                           time_degrees)
+from .kumpera_ruiz import (SingularLike, check_degree, kappa2_factors, kr_velocity,
+                           normalize_singular, time_degrees)
+from .pattern import all_finite, float_array
 
 __all__ = [
     'BASIS',
@@ -47,10 +48,16 @@ __all__ = [
     'endpoint_jacobian',
     'trajectory_jacobian',
     'validate_point',
+    'MAX_DEGREE',
 ]
 
 #: Name of the only supported coefficient basis: shifted Chebyshev T_k(2t − 1).
 BASIS = 'chebyshev'
+
+#: Largest degree of a control and of a trajectory x_j(t). The products of the
+#: quadrature use dense (L, 2L) matrices, so the work grows like L³; the gentle plans of
+#: :data:`.pattern.MAX_TRAILERS` singular joints need degree 819.
+MAX_DEGREE = 1024
 
 
 # ---------------------------------------------------------------------------
@@ -59,13 +66,13 @@ BASIS = 'chebyshev'
 
 def _coefficients(values: ArrayLike, name: str) -> np.ndarray:
     """Return a read-only, finite, non-empty 1-D float copy of ``values``."""
-    try:
-        arr = np.array(values, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ConfigurationError(f'{name} coefficients must be numbers: {exc}') from None
+    arr = float_array(values, f'{name} coefficients', copy=True)
     if arr.ndim != 1 or arr.size == 0:
         raise ConfigurationError(
             f'{name} coefficients must be a non-empty 1-D sequence, got shape {arr.shape}')
+    if arr.size > MAX_DEGREE + 1:
+        raise ConfigurationError(
+            f'{name} has {arr.size} coefficients; the degree is limited to {MAX_DEGREE}')
     if not np.all(np.isfinite(arr)):
         bad = np.flatnonzero(~np.isfinite(arr)).tolist()
         raise ConfigurationError(f'{name} coefficients are not finite at indices {bad}')
@@ -89,7 +96,8 @@ class PolynomialControls:
     Raises
     ------
     ConfigurationError
-        Empty, non-1-D or non-finite coefficients, or an unknown basis.
+        Empty, non-1-D, non-numeric or non-finite coefficients, a degree above
+        :data:`MAX_DEGREE`, or an unknown basis.
 
     Notes
     -----
@@ -103,7 +111,7 @@ class PolynomialControls:
 
     def __post_init__(self) -> None:
         """Validate the basis and freeze read-only copies of the coefficients."""
-        if self.basis != BASIS:
+        if not isinstance(self.basis, str) or self.basis != BASIS:
             raise ConfigurationError(
                 f'control basis must be {BASIS!r} (shifted Chebyshev on [0, 1]), '
                 f'got {self.basis!r}')
@@ -143,8 +151,15 @@ class PolynomialControls:
         vector : array_like, shape (d1 + d2 + 2,)
         u1_degree : int
             d1; the remaining entries are the u2 coefficients.
+
+        Raises
+        ------
+        ConfigurationError
+            A vector that is not 1-D numbers, or a degree that is not an integer
+            leaving at least one u2 coefficient.
         """
-        vec = np.asarray(vector, dtype=float)
+        vec = float_array(vector, 'coefficient vector')
+        u1_degree = check_degree(u1_degree, 'u1_degree')
         if vec.ndim != 1 or not 0 <= u1_degree < vec.size - 1:
             raise ConfigurationError(
                 f'cannot split a coefficient vector of shape {vec.shape} with u1 degree '
@@ -160,19 +175,56 @@ class PolynomialControls:
         u1, u2 : array_like, shapes (d1 + 1,), (d2 + 1,)
             Coefficients of t^0, t^1, … (matlab-controls: u1 = [a2, a3, a4, a5],
             u2 = [a1]).
+
+        Raises
+        ------
+        ConfigurationError
+            As the constructor, or when the conversion overflows.
         """
         c1 = _coefficients(u1, 'u1')
         c2 = _coefficients(u2, 'u2')
-        return cls(_monomial_to_chebyshev(c1), _monomial_to_chebyshev(c2))
+        try:
+            with np.errstate(all='ignore'):
+                out = _monomial_to_chebyshev(c1), _monomial_to_chebyshev(c2)
+        except (TypeError, ValueError, ArithmeticError):
+            out = None
+        if out is None or not all(np.all(np.isfinite(c)) for c in out):
+            raise ConfigurationError('monomial coefficients too large: their Chebyshev '
+                                     'coefficients overflow')
+        return cls(*out)
 
     def to_monomial(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the monomial coefficients (of t^0, t^1, …) of u1 and u2."""
         return _chebyshev_to_monomial(self.u1), _chebyshev_to_monomial(self.u2)
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return u1(t), u2(t), each of the shape of ``t``."""
-        s = 2.0 * np.asarray(t, dtype=float) - 1.0
-        return cheb.chebval(s, self.u1), cheb.chebval(s, self.u2)
+        """Return u1(t), u2(t), each of the shape of ``t``.
+
+        Raises
+        ------
+        ConfigurationError
+            Non-numeric or non-finite ``t``, or values that overflow.
+        """
+        times = _times(t)
+        with np.errstate(over='ignore', invalid='ignore'):
+            s = 2.0 * times - 1.0
+            u1, u2 = cheb.chebval(s, self.u1), cheb.chebval(s, self.u2)
+        _finite((u1, u2), 'the controls u1(t), u2(t)')
+        return u1, u2
+
+
+def _times(t: ArrayLike) -> np.ndarray:
+    """Return evaluation times as a finite float array (ConfigurationError otherwise)."""
+    times = float_array(t, 'times t')
+    if not all_finite(times):
+        raise ConfigurationError('times t must be finite')
+    return times
+
+
+def _finite(arrays: tuple[np.ndarray, ...], what: str) -> None:
+    """Raise ConfigurationError unless every array is finite (an overflow happened)."""
+    if not all(all_finite(a) for a in arrays):
+        raise ConfigurationError(f'{what} overflow (inputs too large for double precision)')
 
 
 def _monomial_to_chebyshev(coef: np.ndarray) -> np.ndarray:
@@ -395,13 +447,25 @@ def endpoint_map(singular: SingularLike, u1_degree: int, u2_degree: int) -> Endp
     singular : Pattern or sequence of bool, length n
     u1_degree, u2_degree : int
         Degrees d1, d2 ≥ 0 of u1 and u2.
+
+    Raises
+    ------
+    ConfigurationError
+        Degrees that are not integers >= 0, or a trajectory degree above
+        :data:`MAX_DEGREE`.
     """
     flags = normalize_singular(singular)
-    if int(u1_degree) != u1_degree or int(u2_degree) != u2_degree \
-            or u1_degree < 0 or u2_degree < 0:
+    try:
+        d1 = check_degree(u1_degree, 'u1_degree')
+        d2 = check_degree(u2_degree, 'u2_degree')
+    except ConfigurationError:
+        raise ConfigurationError(f'control degrees must be integers >= 0, got '
+                                 f'{u1_degree!r}, {u2_degree!r}') from None
+    if d1 > MAX_DEGREE or d2 > MAX_DEGREE or max(time_degrees(flags, d1, d2)) > MAX_DEGREE:
         raise ConfigurationError(
-            f'control degrees must be integers >= 0, got {u1_degree!r}, {u2_degree!r}')
-    return _endpoint_map(flags, int(u1_degree), int(u2_degree))
+            f'control degrees ({d1}, {d2}) with {len(flags)} joints give trajectories of '
+            f'degree above {MAX_DEGREE}')
+    return _endpoint_map(flags, d1, d2)
 
 
 @lru_cache(maxsize=256)
@@ -437,10 +501,7 @@ def validate_point(point: ArrayLike, flags: tuple[bool, ...],
     PatternError
         Length different from n + 3.
     """
-    try:
-        arr = np.array(point, dtype=float)        # a copy: callers may freeze it
-    except (TypeError, ValueError) as exc:
-        raise ConfigurationError(f'{name} must be a sequence of numbers: {exc}') from None
+    arr = float_array(point, name, copy=True)        # a copy: callers may freeze it
     if arr.ndim != 1:
         raise ConfigurationError(f'{name} must be one-dimensional, got shape {arr.shape}')
     dim = len(flags) + 3
@@ -496,15 +557,28 @@ class KRTrajectory:
         Returns
         -------
         numpy.ndarray, shape (..., N)
+
+        Raises
+        ------
+        ConfigurationError
+            Non-numeric or non-finite ``t``, or values that overflow.
         """
-        s = 2.0 * np.asarray(t, dtype=float) - 1.0
-        return np.moveaxis(cheb.chebval(s, self.coefficients.T), 0, -1)
+        times = _times(t)
+        with np.errstate(over='ignore', invalid='ignore'):
+            s = 2.0 * times - 1.0
+            x = np.moveaxis(cheb.chebval(s, self.coefficients.T), 0, -1)
+        _finite((x,), 'the trajectory x(t)')
+        return x
 
     def derivative(self, t: np.ndarray) -> np.ndarray:
         """Evaluate x'(t) (derivative of the polynomials), shape (..., N)."""
-        s = 2.0 * np.asarray(t, dtype=float) - 1.0
-        der = cheb.chebder(self.coefficients, m=1, scl=2.0, axis=1)
-        return np.moveaxis(cheb.chebval(s, der.T), 0, -1)
+        times = _times(t)
+        with np.errstate(over='ignore', invalid='ignore'):
+            s = 2.0 * times - 1.0
+            der = cheb.chebder(self.coefficients, m=1, scl=2.0, axis=1)
+            out = np.moveaxis(cheb.chebval(s, der.T), 0, -1)
+        _finite((out,), "the derivative x'(t)")
+        return out
 
     def velocity(self, t: np.ndarray) -> np.ndarray:
         """Evaluate κ1(x(t)) u1(t) + κ2(x(t)) u2(t), shape (..., N).
@@ -546,13 +620,16 @@ def kr_trajectory(singular: SingularLike, p: ArrayLike,
     Raises
     ------
     PatternError, ConfigurationError
-        On inconsistent or non-finite inputs.
+        On inconsistent or non-finite inputs, degrees above :data:`MAX_DEGREE`, or a
+        trajectory that overflows.
     """
     flags = normalize_singular(singular)
     start = validate_point(p, flags, 'p')
     controls = _check_controls(controls)
     emap = endpoint_map(flags, *controls.degrees)
-    coef = emap.coefficients(start, controls.u1, controls.u2)
+    with np.errstate(over='ignore', invalid='ignore'):
+        coef = emap.coefficients(start, controls.u1, controls.u2)
+    _finite((coef,), 'the trajectory coefficients')
     coef.flags.writeable = False
     start.flags.writeable = False
     return KRTrajectory(flags, start, controls, coef, emap.degrees)
@@ -571,11 +648,20 @@ def endpoint(singular: SingularLike, p: ArrayLike,
     Returns
     -------
     numpy.ndarray, shape (N,)
+
+    Raises
+    ------
+    PatternError, ConfigurationError
+        As :func:`kr_trajectory`.
     """
     flags = normalize_singular(singular)
     start = validate_point(p, flags, 'p')
     controls = _check_controls(controls)
-    return endpoint_map(flags, *controls.degrees).endpoint(start, controls.u1, controls.u2)
+    emap = endpoint_map(flags, *controls.degrees)
+    with np.errstate(over='ignore', invalid='ignore'):
+        x1 = emap.endpoint(start, controls.u1, controls.u2)
+    _finite((x1,), 'the end point x(1)')
+    return x1
 
 
 def endpoint_jacobian(singular: SingularLike, p: ArrayLike,
@@ -594,12 +680,20 @@ def endpoint_jacobian(singular: SingularLike, p: ArrayLike,
     x1 : numpy.ndarray, shape (N,)
     jacobian : numpy.ndarray, shape (N, d1 + d2 + 2)
         ``jacobian[j, k]`` = ∂x_{j+1}(1)/∂c_k with c = ``controls.vector``.
+
+    Raises
+    ------
+    PatternError, ConfigurationError
+        As :func:`kr_trajectory`.
     """
     flags = normalize_singular(singular)
     start = validate_point(p, flags, 'p')
     controls = _check_controls(controls)
     emap = endpoint_map(flags, *controls.degrees)
-    return emap.endpoint_jacobian(start, controls.u1, controls.u2, 2)
+    with np.errstate(over='ignore', invalid='ignore'):
+        x1, jac = emap.endpoint_jacobian(start, controls.u1, controls.u2, 2)
+    _finite((x1, jac), 'the end point x(1) and its Jacobian')
+    return x1, jac
 
 
 def trajectory_jacobian(singular: SingularLike, p: ArrayLike,
@@ -619,16 +713,23 @@ def trajectory_jacobian(singular: SingularLike, p: ArrayLike,
     -------
     x : numpy.ndarray, shape (K, N)
     jacobian : numpy.ndarray, shape (K, N, d1 + d2 + 2)
+
+    Raises
+    ------
+    PatternError, ConfigurationError
+        As :func:`kr_trajectory`; nodes that are not a finite 1-D array.
     """
     flags = normalize_singular(singular)
     start = validate_point(p, flags, 'p')
     controls = _check_controls(controls)
-    nodes = np.atleast_1d(np.asarray(t, dtype=float))
+    nodes = np.atleast_1d(float_array(t, 'nodes t'))
     if nodes.ndim != 1 or not np.all(np.isfinite(nodes)):
         raise ConfigurationError(f'nodes t must be a finite 1-D array, got {t!r}')
     emap = endpoint_map(flags, *controls.degrees)
-    xs = emap.propagate(start, controls.u1, controls.u2, 2)
-    # Evaluate each stacked polynomial at the nodes: V (K, L) @ stacked.T (L, 1 + m).
-    vander = cheb.chebvander(2.0 * nodes - 1.0, max(emap.degrees))
-    out = np.stack([vander[:, :x.shape[1]] @ x.T for x in xs], axis=1)   # (K, N, 1+m)
+    with np.errstate(over='ignore', invalid='ignore'):
+        xs = emap.propagate(start, controls.u1, controls.u2, 2)
+        # Evaluate each stacked polynomial at the nodes: V (K, L) @ stacked.T (L, 1 + m).
+        vander = cheb.chebvander(2.0 * nodes - 1.0, max(emap.degrees))
+        out = np.stack([vander[:, :x.shape[1]] @ x.T for x in xs], axis=1)  # (K, N, 1+m)
+    _finite((out,), 'the trajectory x(t) and its Jacobian')
     return out[..., 0], out[..., 1:]

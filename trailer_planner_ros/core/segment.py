@@ -10,11 +10,14 @@ length L scales positions and the speed by L (see :mod:`.model`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 from numpy.polynomial import legendre
 
 from .chart import Chart
+from .errors import ConfigurationError
 from .quadrature import KRTrajectory
 
 __all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_effort']
@@ -156,6 +159,13 @@ class Segment:
         Why this segment exists (e.g. 'single segment', 'via point: abnormal b0 = 0').
     method : str
         How its controls were found ('linear', 'quadratic-root-0', 'gentle', ...).
+
+    Raises
+    ------
+    ConfigurationError
+        ``chart`` or ``trajectory`` of the wrong type, their dimensions differ, or
+        ``t_start``, ``duration``, ``hitch_length`` or the end time are not finite
+        numbers (``duration`` and ``hitch_length`` > 0), or ``duration`` is subnormal.
     """
 
     chart: Chart
@@ -165,6 +175,30 @@ class Segment:
     hitch_length: float
     reason: str
     method: str
+
+    def __post_init__(self) -> None:
+        """Check the types, the time interval and the hitch length."""
+        if not isinstance(self.chart, Chart) or not isinstance(self.trajectory, KRTrajectory):
+            raise ConfigurationError('a segment needs a Chart and a KRTrajectory')
+        if len(self.trajectory.singular) != self.chart.trailers:
+            raise ConfigurationError(f'trajectory has {len(self.trajectory.singular)} joints, '
+                                     f'the chart {self.chart.trailers}')
+        for name, value, positive in (('t_start', self.t_start, False),
+                                      ('duration', self.duration, True),
+                                      ('hitch_length', self.hitch_length, True)):
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                number = math.nan
+            if not math.isfinite(number) or (positive and not number > 0.0):
+                raise ConfigurationError(f'segment {name} must be a finite number'
+                                         f'{" > 0" if positive else ""}, got {value!r}')
+        if not math.isfinite(self.t_start + self.duration):
+            raise ConfigurationError(f'segment end time t_start + duration overflows '
+                                     f'({self.t_start!r} + {self.duration!r})')
+        if not math.isfinite(1.0 / self.duration):
+            raise ConfigurationError(f'segment duration {self.duration!r} s is subnormal: '
+                                     f'its commands (divided by it) would overflow')
 
     @property
     def pattern(self) -> str:

@@ -42,12 +42,14 @@ from dataclasses import dataclass
 from functools import lru_cache
 import math
 import time
+from typing import Callable, Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import ConfigurationError, PlanningError, UnreachableError
 from .kumpera_ruiz import SingularLike, endpoint_u1_degrees, normalize_singular, u2_coordinate
+from .pattern import float_array
 from .quadrature import PolynomialControls, endpoint_map, validate_point
 
 __all__ = [
@@ -161,6 +163,16 @@ def endpoint_residual(singular: SingularLike, p: ArrayLike, q: ArrayLike,
     singular : Pattern or sequence of bool, length n
     p, q : array_like, shape (N,)
     controls : PolynomialControls
+
+    Returns
+    -------
+    float
+        ``inf`` when the end point overflows double precision.
+
+    Raises
+    ------
+    PatternError, ConfigurationError
+        Malformed pattern, points or controls.
     """
     flags = normalize_singular(singular)
     start = validate_point(p, flags, 'p')
@@ -168,17 +180,27 @@ def endpoint_residual(singular: SingularLike, p: ArrayLike, q: ArrayLike,
     if not isinstance(controls, PolynomialControls):
         raise ConfigurationError(
             f'controls must be a PolynomialControls, got {type(controls).__name__}')
-    x1 = endpoint_map(flags, *controls.degrees).endpoint(start, controls.u1, controls.u2)
-    return float(np.max(np.abs(x1 - goal))) / residual_scale(start, goal)
+    emap = endpoint_map(flags, *controls.degrees)
+    with np.errstate(all='ignore'):
+        x1 = emap.endpoint(start, controls.u1, controls.u2)
+        error = float(np.max(np.abs(x1 - goal))) / residual_scale(start, goal)
+    return error if math.isfinite(error) else math.inf
 
 
 def _check_positive_int(value: int, name: str) -> int:
-    if isinstance(value, bool) or int(value) != value or value < 1:
+    ok = not isinstance(value, (bool, np.bool_))
+    if ok:
+        try:
+            ok = bool(int(value) == value and value >= 1)
+        except (TypeError, ValueError, OverflowError):
+            ok = False
+    if not ok:
         raise ConfigurationError(f'{name} must be an integer >= 1, got {value!r}')
     return int(value)
 
 
-def _check_positive_float(value: float | None, name: str, allow_none: bool = False) -> float:
+def _check_positive_float(value: float | None, name: str, allow_none: bool = False,
+                          finite: bool = False) -> float:
     if value is None and allow_none:
         return math.inf
     try:
@@ -187,7 +209,16 @@ def _check_positive_float(value: float | None, name: str, allow_none: bool = Fal
         raise ConfigurationError(f'{name} must be a positive number, got {value!r}') from None
     if not out > 0.0 or math.isnan(out):
         raise ConfigurationError(f'{name} must be a positive number, got {value!r}')
+    if finite and not math.isfinite(out):
+        raise ConfigurationError(f'{name} must be a positive number, and finite: got '
+                                 f'{value!r}')
     return out
+
+
+def _overflow(what: str) -> UnreachableError:
+    """Build the error for KR data whose end-point map leaves double precision."""
+    return UnreachableError(f'precision: {what} overflows double precision (KR points or '
+                            f'controls too large); insert a via point or rescale')
 
 
 # ---------------------------------------------------------------------------
@@ -247,11 +278,16 @@ def _newton(system: _System, a: np.ndarray, max_iterations: int, tolerance: floa
         if it >= max_iterations or time.perf_counter() > deadline:
             break
         it += 1
+        if not (np.all(np.isfinite(jac)) and np.all(np.isfinite(res))):
+            break
         # Newton step J δ = −F (least squares if J is numerically singular).
         try:
             step = np.linalg.solve(jac, -res)
         except np.linalg.LinAlgError:
-            step = np.linalg.lstsq(jac, -res, rcond=None)[0]
+            try:
+                step = np.linalg.lstsq(jac, -res, rcond=None)[0]
+            except np.linalg.LinAlgError:
+                break
         if not np.all(np.isfinite(step)):
             break
         # Backtracking: halve the step (at most 10 times) until ‖F‖₂ decreases.
@@ -291,11 +327,14 @@ def _affine_solution(jac_lin: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, 
     Raises
     ------
     UnreachableError
-        When ``jac_lin`` is numerically rank-deficient.
+        When ``jac_lin`` is numerically rank-deficient, or it, ``rhs`` or the
+        solution is not finite (an overflow).
     """
     r = jac_lin.shape[0]
     if not r:
         return np.zeros(jac_lin.shape[1]), np.eye(jac_lin.shape[1])
+    if not (np.all(np.isfinite(jac_lin)) and np.all(np.isfinite(rhs))):
+        raise _overflow('the linear end-point equations')
     # Equilibrate the rows (their scales differ by powers of b0): the solution set,
     # hence its minimum-norm element and null space, is unchanged.
     row_scale = np.max(np.abs(jac_lin), axis=1)
@@ -309,6 +348,8 @@ def _affine_solution(jac_lin: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, 
             f'values {sing[0]:.3g} … {sing[-1]:.3g} after row scaling); cannot solve '
             f'the minimal plan')
     particular = vt[:r].T @ ((u.T @ (rhs / row_scale)) / sing)
+    if not np.all(np.isfinite(particular)):
+        raise _overflow('the solution of the linear end-point equations')
     return particular, vt[r:].T
 
 
@@ -324,7 +365,7 @@ def _quadratic_roots(system: _System, row: int, a_p: np.ndarray,
     Raises
     ------
     UnreachableError
-        When the discriminant is negative.
+        When the discriminant is negative, or the quadratic overflows.
     """
     # f(s) = α s² + β s + γ exactly (degree 2 in a along a line), so three values
     # determine it; h is of the size of a_p to keep the differences well scaled.
@@ -332,6 +373,8 @@ def _quadratic_roots(system: _System, row: int, a_p: np.ndarray,
     f0 = system.value(a_p)[row]
     fp = system.value(a_p + h * v)[row]
     fm = system.value(a_p - h * v)[row]
+    if not (math.isfinite(f0) and math.isfinite(fp) and math.isfinite(fm)):
+        raise _overflow('the quadratic end-point equation')
     alpha = (fp + fm - 2.0 * f0) / (2.0 * h * h)
     beta = (fp - fm) / (2.0 * h)
     gamma = f0
@@ -385,14 +428,15 @@ def solve_minimal(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
         Newton iterations per starting point of the numerical solve (``'newton'``
         patterns only; closed forms use at most 3 polishing steps).
     time_limit : float
-        Wall-time budget in s of the numerical solve; when it runs out the
-        solutions found so far are returned.
+        Wall-time budget in s (positive, finite) of the numerical solve; when it runs
+        out the solutions found so far are returned.
     seeds : int
         Number of deterministic starting points of the numerical solve (the first
         is the minimum-norm solution of the linear equations, the second the
         linearisation of the whole system at u1 = 0, the others pseudo-random).
     tolerance : float
-        Accepted relative residual max_j |x_j(1) − q_j| / max(1, |p|∞, |q|∞).
+        Accepted relative residual max_j |x_j(1) − q_j| / max(1, |p|∞, |q|∞)
+        (positive, finite).
     abnormal_tolerance : float
         |b0| ≤ abnormal_tolerance · max(1, |p|∞, |q|∞) counts as b0 = 0.
     max_solutions : int, optional
@@ -408,15 +452,17 @@ def solve_minimal(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     Raises
     ------
     PatternError, ConfigurationError
-        Malformed pattern, points or parameters.
+        Malformed pattern, points or parameters (non-integer or non-positive counts,
+        non-positive or non-finite time limit or tolerances).
     UnreachableError
         Abnormal case b0 = 0 (message contains 'abnormal'); negative discriminant
         of the quadratic ('discriminant'); no converged Newton start ('numerical
         solve failed'); numerically rank-deficient linear equations
         ('rank-deficient'); or a closed-form solution whose controls are so large
         that double precision cannot bring the residual within ``tolerance``
-        ('precision'). In the last two cases the minimal plan exists in exact
-        arithmetic but is useless in practice; a via point helps.
+        ('precision', also when the end-point map overflows at these points). In the
+        last two cases the minimal plan exists in exact arithmetic but is useless in
+        practice; a via point helps.
     """
     # Step 0: validate everything up front.
     flags = normalize_singular(singular)
@@ -424,18 +470,32 @@ def solve_minimal(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     goal = validate_point(q, flags, 'q')
     max_iterations = _check_positive_int(max_iterations, 'max_iterations')
     seeds = _check_positive_int(seeds, 'seeds')
-    time_limit = _check_positive_float(time_limit, 'time_limit')
-    tolerance = _check_positive_float(tolerance, 'tolerance')
-    abnormal_tolerance = _check_positive_float(abnormal_tolerance, 'abnormal_tolerance')
+    time_limit = _check_positive_float(time_limit, 'time_limit', finite=True)
+    tolerance = _check_positive_float(tolerance, 'tolerance', finite=True)
+    abnormal_tolerance = _check_positive_float(abnormal_tolerance, 'abnormal_tolerance',
+                                               finite=True)
     wanted = math.inf if max_solutions is None else _check_positive_int(max_solutions,
                                                                         'max_solutions')
     deadline = time.perf_counter() + time_limit
+    # Overflows (huge KR points) surface as non-finite values, checked below.
+    with np.errstate(all='ignore'):
+        return _solve_minimal(flags, start, goal, max_iterations, seeds, tolerance,
+                              abnormal_tolerance, wanted, deadline)
+
+
+def _solve_minimal(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray,
+                   max_iterations: int, seeds: int, tolerance: float,
+                   abnormal_tolerance: float, wanted: float, deadline: float
+                   ) -> list[KRSolution]:
+    """Run steps 1–4 of :func:`solve_minimal` on validated inputs."""
     structure = _minimal_structure(flags)
 
     # Step 1: b0 from the u2-coordinate.
     jstar = structure.u2_coordinate
     b0 = float(goal[jstar] - start[jstar])
     scale = residual_scale(start, goal)
+    if not math.isfinite(b0):
+        raise _overflow(f'b0 = q_{jstar + 1} - p_{jstar + 1}')
     if abs(b0) <= abnormal_tolerance * scale:
         raise UnreachableError(
             f'abnormal case b0 = 0: the u2-coordinate x_{jstar + 1} (x_{jstar + 1}\' = u2) '
@@ -448,6 +508,8 @@ def solve_minimal(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     m = len(flags) + 2
     zero = np.zeros(m)
     res0, jac0 = system.value_and_jacobian(zero)
+    if not (np.all(np.isfinite(res0)) and np.all(np.isfinite(jac0))):
+        raise _overflow('the end-point map at u1 = 0')
     lin = [int(np.flatnonzero(system.rows == j)[0]) for j in structure.linear]
     a_p, null = _affine_solution(jac0[lin], -res0[lin])
 
@@ -509,24 +571,28 @@ def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.n
     # Starting points a = a_p + null @ s: s = 0 (minimum-norm solution of the linear
     # equations), the linearisation of the whole system at a = 0 projected onto the
     # affine set, then pseudo-random s of growing spread.
-    starts = [a_p]
-    try:
-        lin_guess = np.linalg.solve(jac0, -res0)
-        starts.append(a_p + null @ (null.T @ (lin_guess - a_p)))
-    except np.linalg.LinAlgError:
-        pass
-    rng = np.random.default_rng(_SEED)
-    spread = max(1.0, float(np.linalg.norm(a_p)))
-    factors = (0.3, 1.0, 3.0, 10.0)
-    k = 0
-    while len(starts) < seeds:
-        s = rng.standard_normal(null.shape[1]) * spread * factors[k % len(factors)]
-        starts.append(a_p + null @ s)
-        k += 1
+    # The starts are generated lazily: ``seeds`` may be huge, the deadline bounds them.
+    def starts() -> Iterator[np.ndarray]:
+        yield a_p
+        try:
+            lin_guess = np.linalg.solve(jac0, -res0)
+        except np.linalg.LinAlgError:
+            pass
+        else:
+            yield a_p + null @ (null.T @ (lin_guess - a_p))
+        rng = np.random.default_rng(_SEED)
+        spread = max(1.0, float(np.linalg.norm(a_p)))
+        factors = (0.3, 1.0, 3.0, 10.0)
+        k = 0
+        while True:
+            s = rng.standard_normal(null.shape[1]) * spread * factors[k % len(factors)]
+            yield a_p + null @ s
+            k += 1
+
     found: list[tuple[np.ndarray, float, int, int]] = []
     best = math.inf
     tried = 0
-    for index, a in enumerate(starts[:seeds]):
+    for index, a in zip(range(seeds), starts()):
         if time.perf_counter() > deadline:
             break
         tried += 1
@@ -610,7 +676,7 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
     if weights is None:
         root_w = np.ones(controls.size)
     else:
-        w = np.asarray(weights, dtype=float)
+        w = float_array(weights, 'weights')
         if w.shape != (controls.size,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
             raise ConfigurationError(
                 f'weights must be {controls.size} positive finite numbers, got shape '
@@ -632,18 +698,46 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
     # Gauss–Newton step (quadratic convergence), a larger μ a shorter, safer step
     # where the linearisation is poor or J is nearly singular. μ follows Nielsen's
     # rule from the gain ratio ρ = actual / predicted decrease of ‖F‖².
+    # Huge inputs overflow to non-finite values: the loop then stops and the
+    # PlanningError below reports the residual.
+    with np.errstate(all='ignore'):
+        vec, norm = _levenberg_marquardt(evaluate, vec, root_w, max_iterations,
+                                         tolerance * scale, deadline)
+    rel = norm / scale
+    if not rel <= tolerance:
+        raise PlanningError(
+            f'end-point projection did not converge: relative residual {rel:.3g} > '
+            f'{tolerance:.3g} after at most {max_iterations} Gauss-Newton steps (the end-point '
+            f'map may be nearly singular at these controls)')
+    return PolynomialControls(vec[:d1 + 1], vec[d1 + 1:])
+
+
+_Evaluation = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, float]]
+
+
+def _levenberg_marquardt(evaluate: _Evaluation,
+                         vec: np.ndarray, root_w: np.ndarray, max_iterations: int,
+                         target: float, deadline: float) -> tuple[np.ndarray, float]:
+    """Step 1 of :func:`project_to_endpoint`: the last iterate and its max-norm residual."""
+    size = vec.size
     res, jac, norm = evaluate(vec)
     merit = float(res @ res)
-    eye = np.eye(controls.size)
+    eye = np.eye(size)
     mu = 1e-6 * float(np.max(np.sum((jac / root_w) ** 2, axis=0)))
     growth = 2.0
     for _ in range(max_iterations):
-        if norm <= tolerance * scale or time.perf_counter() > deadline:
+        if norm <= target or time.perf_counter() > deadline:
             break
         scaled = jac / root_w
+        if not (math.isfinite(mu) and np.all(np.isfinite(scaled))
+                and np.all(np.isfinite(res))):
+            break
         stacked = np.vstack([scaled, math.sqrt(mu) * eye])
-        step_s = np.linalg.lstsq(stacked, np.concatenate([-res, np.zeros(controls.size)]),
-                                 rcond=None)[0]
+        try:
+            step_s = np.linalg.lstsq(stacked, np.concatenate([-res, np.zeros(size)]),
+                                     rcond=None)[0]
+        except np.linalg.LinAlgError:
+            break
         model = res + scaled @ step_s
         predicted = merit - float(model @ model)
         trial = vec + step_s / root_w
@@ -659,10 +753,4 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
             growth *= 2.0
             if not np.isfinite(mu) or mu > 1e300:
                 break
-    rel = norm / scale
-    if not rel <= tolerance:
-        raise PlanningError(
-            f'end-point projection did not converge: relative residual {rel:.3g} > '
-            f'{tolerance:.3g} after at most {max_iterations} Gauss-Newton steps (the end-point '
-            f'map may be nearly singular at these controls)')
-    return PolynomialControls(vec[:d1 + 1], vec[d1 + 1:])
+    return vec, norm
