@@ -97,7 +97,10 @@ def test_nodes_as_processes_plan_and_execute(harness, processes):
         '-p', 'real_time_factor:=10.0', '-p', 'lockstep_period:=0.01')
     planner = processes.start(
         'trailer_planner', 'trailer_planner_ros.planner_node', '-r', f'__ns:={ns}',
-        '-p', 'use_sim_time:=true', '-p', f'goal:={json.dumps(GOAL)}')
+        '-p', 'use_sim_time:=true', '-p', f'goal:={json.dumps(GOAL)}',
+        # Separate processes on a loaded 2-core CI machine: allow the simulator's
+        # configuration stream to pause for longer than the 0.5 s default.
+        '-p', 'stale_timeout:=3.0')
     assert wait_until(lambda: configurations, 30), processes.output(sim)
     response = harness.trigger(f'{ns}/trailer_planner/plan', timeout=60)
     assert response.success, response.message

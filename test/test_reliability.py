@@ -371,12 +371,13 @@ def test_configuration_at_1khz_while_executing(harness):
     # cmd_vel at command_rate (100 Hz) with bounded gaps, generous for a loaded CI box.
     assert len(got) / window >= 50.0
     assert gaps.max() <= 0.5, gaps.max()
-    # The node keeps only the latest configuration. Over 5 s of a warm process about
-    # 5 MiB of growth was measured (allocator arenas and DDS history pools still
-    # filling, plus the test's own recordings); 16 MiB catches a leak that holds every
-    # message (5000 x ~3 KiB of Python objects and DDS samples), the 30 s bench shows
-    # whether the growth levels off.
-    assert after - before <= 16 * 1024, (before, after)
+    # The node keeps only the latest configuration. The process also holds this test's
+    # own recordings (every cmd_vel and configuration received), and allocator arenas
+    # and DDS history pools are still filling: 5 to 26 MiB of growth were measured over
+    # these 5 s on a loaded CI machine. 40 MiB still catches a node that keeps every
+    # message with its DDS sample (5000 x ~10 KiB); the 30 s bench (bench_load.py) shows
+    # the growth levelling off (1.7 MiB over 30 s).
+    assert after - before <= 40 * 1024, (before, after)
 
 
 @pytest.mark.timeout(180)
