@@ -335,7 +335,8 @@ class Chart:
     PatternError
         ``pattern`` does not match n.
     ChartDomainError
-        ``base`` lies on the boundary of its own chart (margin 0 at some joint).
+        ``base`` lies on the boundary of its own chart (margin 0 at some joint), or so
+        close to it that its KR coordinates or feedback overflow.
 
     Notes
     -----
@@ -370,6 +371,11 @@ class Chart:
             raise ChartDomainError(
                 f'base point lies on the boundary of its own chart {pattern} at '
                 f'{_joint_name(worst)} (margin {margins[worst]:.3g})', joint=worst)
+        if not all(math.isfinite(float(v)) for v in self._evaluate(p)):
+            raise ChartDomainError(
+                f'base point lies numerically on the boundary of its own chart {pattern} at '
+                f'{_joint_name(worst)} (margin {margins[worst]:.3g}: its KR coordinates or '
+                f'feedback overflow)', joint=worst)
 
     def __repr__(self) -> str:
         return f'Chart(pattern={str(self.pattern)!r}, base={self.base.tolist()!r})'

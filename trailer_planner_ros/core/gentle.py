@@ -151,7 +151,7 @@ class GentleResult:
     effort : float
         Unit-time effort ∫ (v1² + L² v2²) ds (adaptive quadrature).
     iterations : int
-        Optimisation steps (accepted plus rejected) spent.
+        Levenberg–Marquardt steps (accepted plus rejected) spent.
     min_margin : float
         Smallest chart margin found along the path.
     """
@@ -238,7 +238,10 @@ def _adaptive_rule(integrand, tolerance: float, edges: np.ndarray | None,
     if edges is None:
         edges = np.linspace(0.0, 1.0, 9)
     lefts, widths = edges[:-1], np.diff(edges)
-    kept_s, kept_w, kept_e, kept_v = [], [], [], []
+    kept_s: list = []
+    kept_w: list = []
+    kept_e: list = []
+    kept_v: list = []
     done = np.zeros(2)
     margin, fold = math.inf, 0.0
     cx, cw = _COARSE
@@ -380,7 +383,7 @@ class GentleProblem:
         if not np.isfinite(total):
             return None
         if derivatives:
-            fb = fb.reshape(k, dim - 2, 3)
+            fb = fb.reshape(k, dim - 2, 3)  # type: ignore[assignment]
             limits = limits.reshape(k, dim - 2, 2 * n + 1)
             out = (fb[:, 0].real, limits[:, 0, :n + 1].real * BARRIER_MARGIN,
                    fold.reshape(k, dim - 2)[:, 0], limits[:, 0].real,
@@ -824,6 +827,7 @@ def _run(objective: _EffortObjective | _SizeObjective, point: _Point, jac: np.nd
             decrease = (reference - trial.objective) / reference
             damping *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
             growth = 2.0
+            assert settled is not None  # linearise(trial) succeeded, so it settled
             point, jac = trial, settled[1]
             if decrease < STEP_TOLERANCE:
                 stopped = True
@@ -939,12 +943,16 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
         :data:`TIME_SHARE` of the time left, then returns the best exact plan found
         so far.
     max_iterations : int, optional
-        Bound on all optimisation steps together (default: the module's constants).
+        Bound on all Levenberg–Marquardt steps of the size pulls and of the effort
+        search together (default: only the module's per-run bounds). Making a seed
+        exact is bounded separately (:data:`SLICE_ITERATIONS`,
+        :data:`REACH_ITERATIONS`).
 
     Returns
     -------
     GentleResult or None
         None when no seed could be made exact and no minimal solution is given.
+        ``iterations`` counts the steps bounded by ``max_iterations``.
     """
     flags = chart.pattern.singular
     p = np.asarray(p, dtype=float)
@@ -983,6 +991,7 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
         if point is None:
             continue
         found += index >= len(starts)
+        assert start is not None
         point, jac, used, _ = _run(size, point, start[1], steps(SIZE_ITERATIONS), deadline)
         spent += used
         seeds.append((point.c, jac))
@@ -1029,7 +1038,7 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
         pool = keep
     finished += [entry.point for entry in pool]
 
-    # Step 4: the best of the finished plans and of the minimal solutions on the
+    # Step 3: the best of the finished plans and of the minimal solutions on the
     # accurate adaptive effort, preferring plans that do not fold a hitch.
     candidates = [problem.controls(point.c)
                   for point in sorted(finished, key=lambda item: item.effort)[:2]]

@@ -183,16 +183,17 @@ class Segment:
         if len(self.trajectory.singular) != self.chart.trailers:
             raise ConfigurationError(f'trajectory has {len(self.trajectory.singular)} joints, '
                                      f'the chart {self.chart.trailers}')
-        for name, value, positive in (('t_start', self.t_start, False),
-                                      ('duration', self.duration, True),
-                                      ('hitch_length', self.hitch_length, True)):
+        for name, positive in (('t_start', False), ('duration', True), ('hitch_length', True)):
+            value = getattr(self, name)
             try:
-                number = float(value)
+                number = math.nan if isinstance(value, (str, bytes, bool, np.bool_)) \
+                    else float(value)
             except (TypeError, ValueError):
                 number = math.nan
             if not math.isfinite(number) or (positive and not number > 0.0):
                 raise ConfigurationError(f'segment {name} must be a finite number'
                                          f'{" > 0" if positive else ""}, got {value!r}')
+            object.__setattr__(self, name, number)
         if not math.isfinite(self.t_start + self.duration):
             raise ConfigurationError(f'segment end time t_start + duration overflows '
                                      f'({self.t_start!r} + {self.duration!r})')
