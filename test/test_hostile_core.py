@@ -584,26 +584,22 @@ def test_plan_rejects_bad_durations_rates_lengths_and_modes():
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason='planner.py: `mode not in MODES` on an array is ambiguous')
 def test_plan_rejects_array_modes():
-    outcome(plan, *FIGURE_1, duration=1.0, mode=np.array(['gentle', 'minimal']))
+    error = outcome(plan, *FIGURE_1, duration=1.0, mode=np.array(['gentle', 'minimal']))
+    assert isinstance(error, ConfigurationError) and 'mode must be' in str(error)
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason='planner.py: `assert length is not None` / `assert budget is not None` '
-                   'instead of a ConfigurationError for hitch_length=None, time_limit=None')
 @pytest.mark.parametrize('argument', ['hitch_length', 'time_limit'])
 def test_plan_rejects_none_for_required_numbers(argument):
-    outcome(plan, *FIGURE_1, duration=1.0, **{argument: None})
+    error = outcome(plan, *FIGURE_1, duration=1.0, **{argument: None})
+    assert isinstance(error, ConfigurationError) and f'{argument} is required' in str(error)
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason='planner.py: bool(allow_fold) on an array is ambiguous')
 def test_plan_rejects_array_allow_fold():
-    outcome(plan, *FIGURE_1, duration=1.0, allow_fold=np.array([True, False]))
+    error = outcome(plan, *FIGURE_1, duration=1.0, allow_fold=np.array([True, False]))
+    assert isinstance(error, ConfigurationError) and 'allow_fold must be' in str(error)
 
 
 @pytest.mark.timeout(60)

@@ -74,8 +74,11 @@ class _Piece:
         self.method = method
 
 
-def _positive(value: float | None, name: str, unit: str) -> float | None:
+def _positive(value: float | None, name: str, unit: str, required: bool = False
+              ) -> float | None:
     if value is None:
+        if required:
+            raise ConfigurationError(f'{name} is required: a positive number in {unit}')
         return None
     try:
         number = float(value)
@@ -396,14 +399,16 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         raise ConfigurationError(f'number of trailers must be >= 0, got {trailers}')
     zs = validate_configuration(start, trailers, name='start configuration')
     zg = validate_configuration(goal, zs.size - 3, name='goal configuration')
-    if mode not in MODES:
+    if not isinstance(mode, str) or mode not in MODES:
         raise ConfigurationError(f"mode must be 'gentle' or 'minimal', got {mode!r}")
-    length = _positive(hitch_length, 'hitch_length', 'm')
+    length = _positive(hitch_length, 'hitch_length', 'm', required=True)
     assert length is not None
     total = _positive(duration, 'duration', 's')
     speed = _positive(max_speed, 'max_speed', 'm/s')
     yaw = _positive(max_yaw_rate, 'max_yaw_rate', 'rad/s')
-    budget = _positive(time_limit, 'time_limit', 's')
+    budget = _positive(time_limit, 'time_limit', 's', required=True)
+    if not isinstance(allow_fold, (bool, np.bool_)):
+        raise ConfigurationError(f'allow_fold must be True or False, got {allow_fold!r}')
     assert budget is not None
     if total is None and (speed is None or yaw is None):
         raise ConfigurationError('give a duration, or both max_speed and max_yaw_rate to '
