@@ -499,12 +499,11 @@ PLAN_ARGUMENTS = {
     'duration': st.one_of(floats, junk),
     'max_speed': st.one_of(st.just(2.0), floats, junk),
     'max_yaw_rate': st.one_of(st.just(2.0), floats, junk),
-    'hitch_length': st.one_of(st.sampled_from([1.0, 0.5, 1e3]), floats,
-                              junk.filter(lambda v: v is not None)),
+    'hitch_length': st.one_of(st.sampled_from([1.0, 0.5, 1e3]), floats, junk),
     'max_charts': st.one_of(st.integers(-1, 4), st.sampled_from([10**9, 2.5, None])),
-    'allow_fold': st.one_of(st.booleans(), st.sampled_from([None, 0, 1, 'no', 2.5])),
+    'allow_fold': st.one_of(st.booleans(), junk),
     'trailers': trailer_counts,
-    'time_limit': st.one_of(floats, junk.filter(lambda v: v is not None))}
+    'time_limit': st.one_of(floats, junk)}
 #: Mostly valid arguments with one or two hostile ones, so that the search runs.
 plan_kwargs = st.tuples(
     st.sampled_from(['gentle', 'minimal']),
@@ -514,21 +513,21 @@ plan_kwargs = st.tuples(
                                     for key in args[1]}})
 
 
-def check_plan(result: Plan, start, goal, angle_tolerance: float | None = None) -> None:
+def check_plan(result: Plan, start, goal) -> None:
     """Check that a plan starts at ``start`` and ends at ``goal`` (angles mod 2π).
 
-    Positions to 1e-8 relative to their size (the planner's own check is 1e-9); angles
-    to 1e-8 rad plus 1e-14 of their size (float64 resolves 1e6 rad to 1.2e-10), whatever
-    the size of the positions (or ``angle_tolerance`` when given).
+    Positions to 1e-8 of the distance travelled plus 1e-13 of their size (float64
+    resolves 1e6 m to 1.2e-10 m); angles to 1e-8 rad plus 1e-14 of their size, whatever
+    the size of the positions.
     """
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-    positions = max(1.0, float(np.max(np.abs(start[:2]))), float(np.max(np.abs(goal[:2]))))
+    positions = 1e-8 * max(1.0, float(np.max(np.abs(goal[:2] - start[:2])))) + 1e-13 * max(
+        float(np.max(np.abs(start[:2]))), float(np.max(np.abs(goal[:2]))))
     angles = max(1.0, float(np.max(np.abs(start[2:]))), float(np.max(np.abs(goal[2:]))))
-    if angle_tolerance is None:
-        angle_tolerance = 1e-8 + 1e-14 * angles
+    angle_tolerance = 1e-8 + 1e-14 * angles
     for t, target in ((0.0, start), (result.duration, goal)):
         zeta = result.configuration(t)
-        assert np.max(np.abs(zeta[:2] - target[:2])) <= 1e-8 * positions
+        assert np.max(np.abs(zeta[:2] - target[:2])) <= positions
         assert np.max(np.abs(wrap(zeta[2:] - target[2:]))) <= angle_tolerance
     assert math.isfinite(result.duration) and result.duration > 0.0
     assert math.isfinite(result.effort)
@@ -553,12 +552,6 @@ def test_plan_hostile_arguments(n, data):
     if isinstance(kwargs.get('time_limit'), float) and kwargs['time_limit'] > 0.1:
         kwargs['time_limit'] = 0.1            # keep the search short; huge limits below
     kwargs.setdefault('time_limit', 0.1)
-    # Known planner.py bugs (xfail tests below): tiny durations and extreme hitch lengths.
-    if isinstance(kwargs.get('duration'), float) and 0.0 < kwargs['duration'] < 1e-200:
-        kwargs['duration'] = 1e-200
-    length = kwargs.get('hitch_length')
-    if isinstance(length, float) and 0.0 < length < math.inf:
-        kwargs['hitch_length'] = min(max(length, 1e-6), 1e6)
     result = outcome(plan, start, goal, limit=4.0, **kwargs)
     event(type(result).__name__)
     if not failed(result):
@@ -571,9 +564,11 @@ def test_plan_rejects_bad_durations_rates_lengths_and_modes():
     cases = [dict(duration=d) for d in (0.0, -1.0, math.nan, math.inf, -math.inf, 'x', None)]
     cases += [dict(max_speed=r, max_yaw_rate=1.0) for r in (0.0, -1.0, math.nan, math.inf)]
     cases += [dict(max_speed=1.0, max_yaw_rate=r) for r in (0.0, -2.0, math.nan, math.inf)]
-    cases += [dict(duration=1.0, hitch_length=h) for h in (0.0, -1.0, math.inf, math.nan, 'x')]
-    cases += [dict(duration=1.0, mode=m) for m in ('fast', '', None, 3, ['gentle'])]
-    cases += [dict(duration=1.0, time_limit=t) for t in (0.0, -1.0, math.nan, math.inf)]
+    cases += [dict(duration=1.0, hitch_length=h)
+              for h in (0.0, -1.0, math.inf, math.nan, 'x', None, -5e-324)]
+    cases += [dict(duration=1.0, mode=m) for m in ('fast', '', None, 3, ['gentle'], b'gentle')]
+    cases += [dict(duration=1.0, time_limit=t) for t in (0.0, -1.0, math.nan, math.inf, None)]
+    cases += [dict(duration=1.0, allow_fold=f) for f in (None, 'no', 1, np.array([True]))]
     cases += [dict(duration=1.0, max_charts=c) for c in (1, 0, -5, 2.5, None)]
     cases += [dict(duration=1.0, trailers=t) for t in (-1, 3, 10**6, 2.0, '2', True)]
     for kwargs in cases:
@@ -606,12 +601,10 @@ def test_plan_rejects_array_allow_fold():
 def test_plan_rejects_subnormal_durations():
     for duration in (5e-324, 1e-310):
         error = outcome(plan, *FIGURE_1, duration=duration, mode='minimal')
-        assert isinstance(error, ConfigurationError) and 'subnormal' in str(error)
+        assert isinstance(error, ConfigurationError) and 'duration must be between' in str(error)
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(strict=True, reason='planner.py: a tiny normal duration gives a plan with '
-                   'infinite effort and overflowing commands (no check after time scaling)')
 def test_plan_with_tiny_duration_is_rejected_or_finite():
     result = outcome(plan, *FIGURE_1, duration=2.2250738585072014e-308, mode='minimal')
     if not failed(result):
@@ -619,18 +612,16 @@ def test_plan_with_tiny_duration_is_rejected_or_finite():
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(strict=True, raises=RuntimeWarning,
-                   reason='planner.py: positions / hitch_length overflow (unit scaling)')
 def test_plan_with_subnormal_hitch_length():
-    outcome(plan, [3.0, 4.0, 0.0, 0.0], [3.0, 5.0, 0.0, 0.5], duration=1.0,
-            hitch_length=5e-324)
+    error = outcome(plan, [3.0, 4.0, 0.0, 0.0], [3.0, 5.0, 0.0, 0.5], duration=1.0,
+                    hitch_length=5e-324)
+    assert isinstance(error, ConfigurationError) and 'hitch_length must be between' in str(error)
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(strict=True, raises=RuntimeWarning,
-                   reason='gentle.py: v1 ** 2 + (L v2) ** 2 overflows for a huge hitch length')
 def test_gentle_plan_with_huge_hitch_length():
-    outcome(plan, *FIGURE_1, duration=1.0, hitch_length=1e200, time_limit=0.3)
+    error = outcome(plan, *FIGURE_1, duration=1.0, hitch_length=1e200, time_limit=0.3)
+    assert isinstance(error, ConfigurationError) and 'hitch_length must be between' in str(error)
 
 
 @pytest.mark.timeout(60)
@@ -660,10 +651,8 @@ EXTREME = st.sampled_from([1e6, -1e6, 123456.789, -987654.321])
 def test_plan_extreme_but_valid(n, data):
     """Positions of 1e6 m and angles of 1e6 rad plan exactly or fail with a documented error.
 
-    Far positions only in minimal mode, with the angles checked to 1e-11 of the
-    positions' size: the end-point tolerances of the solvers are relative to the largest
-    KR coordinate, positions included (known limitation, see the xfail below; gentle
-    plans miss by up to 2e-5 rad there, depending on the time limit).
+    The end configuration is checked by :func:`check_plan` (positions relative to the
+    distance travelled, angles absolutely): the planner plans relative to the start.
     """
     far = data.draw(st.booleans(), 'far positions')
     position = EXTREME if far else st.floats(-2.0, 2.0)
@@ -674,20 +663,17 @@ def test_plan_extreme_but_valid(n, data):
     turns = data.draw(st.sampled_from([0.0, 2 * math.pi * 159155, -2 * math.pi * 3]), 'turns')
     goal = list(np.array(start) + np.array(delta))
     goal[2:] = list(np.array(goal[2:]) + turns)     # the same headings, many turns away
-    mode = 'minimal' if far else data.draw(st.sampled_from(['minimal', 'gentle']), 'mode')
+    mode = data.draw(st.sampled_from(['minimal', 'gentle']), 'mode')
     result = outcome(plan, start, goal, duration=2.0, mode=mode, time_limit=0.3, limit=4.0)
     event(type(result).__name__)
     if not failed(result):
-        check_plan(result, start, goal, 1e-8 + 1e-11 * 1e6 if far else None)
+        check_plan(result, start, goal)
         assert np.allclose(result.start, start) and np.allclose(result.goal, goal)
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason='gentle.py/planner.py: at 1e6 m the gentle plan misses the goal angles '
-                   'by ~1e-6 rad (end-point tolerances relative to |positions|), and the '
-                   'planner accepts it (goal tolerance scaled by |goal position|)')
 def test_gentle_plan_far_from_the_origin_hits_the_goal_angles():
+    # Planning relative to the start keeps the KR coordinates small far from the origin.
     a0 = 123456.789
     start = np.array([1e6, 1e6, a0, a0 + 0.75, a0 + 1.125])
     goal = start + np.array([0.0, 0.0, -1.25, 0.0, 0.0])

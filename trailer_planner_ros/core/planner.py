@@ -403,7 +403,12 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         raise ConfigurationError(f"mode must be 'gentle' or 'minimal', got {mode!r}")
     length = _positive(hitch_length, 'hitch_length', 'm', required=True)
     assert length is not None
+    if not 1e-6 <= length <= 1e6:
+        raise ConfigurationError(f'hitch_length must be between 1e-6 m and 1e6 m, got {length!r}')
+    assert length is not None
     total = _positive(duration, 'duration', 's')
+    if total is not None and not 1e-6 <= total <= 1e9:
+        raise ConfigurationError(f'duration must be between 1e-6 s and 1e9 s, got {total!r}')
     speed = _positive(max_speed, 'max_speed', 'm/s')
     yaw = _positive(max_yaw_rate, 'max_yaw_rate', 'rad/s')
     budget = _positive(time_limit, 'time_limit', 's', required=True)
@@ -416,9 +421,14 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     if not isinstance(max_charts, int) or max_charts < 2:
         raise ConfigurationError(f'max_charts must be an integer >= 2, got {max_charts!r}')
     n = zs.size - 3
+    # The model is invariant under translations of ξ: plan relative to the start, so
+    # that far-away positions do not inflate the KR coordinates.
+    origin = (float(zs[0]), float(zs[1]))
     unit_start, unit_goal = zs.copy(), zg.copy()
-    unit_start[:2] /= length
-    unit_goal[:2] /= length
+    unit_start[:2] = 0.0
+    unit_goal[:2] = (zg[:2] - zs[:2]) / length
+    if not np.all(np.isfinite(unit_goal[:2])):
+        raise ConfigurationError('goal position minus start position overflows')
     deadline = started + budget
 
     # Steps 2–5: unit-model segments.
@@ -432,7 +442,7 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     peaks = []
     for piece in pieces:
         seg = Segment(piece.chart, piece.trajectory, 0.0, 1.0, length, piece.reason,
-                      piece.method)
+                      piece.method, origin)
         peaks.append(seg.peak_unit_commands())
     need = [max(v1 / (yaw or 1.0), v2 / (speed or 1.0)) for v1, v2 in peaks]
     need = [max(value, 1e-12) for value in need]
@@ -453,14 +463,20 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     t = 0.0
     for piece, dur in zip(pieces, durations):
         segments.append(Segment(piece.chart, piece.trajectory, t, dur, length, piece.reason,
-                                piece.method))
+                                piece.method, origin))
         t += dur
 
     # Step 7: verification and summary.
     last = segments[-1]
     end = last.configuration(np.array(last.t_end))
     error = configuration_error(end, zg)
-    if not error <= GOAL_TOLERANCE * max(1.0, float(np.max(np.abs(zg[:2])))):
+    # Positions to GOAL_TOLERANCE relative to the distance travelled (and to the size
+    # of the coordinates, which limits the rounding of ξ itself), angles absolutely.
+    position_tolerance = max(GOAL_TOLERANCE * max(1.0, float(np.max(np.abs(zg[:2] - zs[:2])))),
+                             100.0 * np.finfo(float).eps * float(np.max(np.abs(zg[:2]))))
+    angle_error = float(np.max(np.abs(_wrap(end[2:] - zg[2:]))))
+    position_error = float(np.max(np.abs(end[:2] - zg[:2])))
+    if not (angle_error <= GOAL_TOLERANCE and position_error <= position_tolerance):
         raise PlanningError(f'planned end configuration misses the goal by {error:.3g} '
                             f'(tolerance {GOAL_TOLERANCE:g}); refusing the plan')
     crossings = tuple(Crossing(j, ts) for seg in segments for j, ts in seg.singular_crossings())

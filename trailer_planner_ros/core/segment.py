@@ -159,6 +159,9 @@ class Segment:
         Why this segment exists (e.g. 'single segment', 'via point: abnormal b0 = 0').
     method : str
         How its controls were found ('linear', 'quadratic-root-0', 'gentle', ...).
+    origin : tuple of float
+        Position (m) of the unit model's origin: the model is invariant under
+        translations of ξ, so planning is done relative to the start.
 
     Raises
     ------
@@ -175,6 +178,7 @@ class Segment:
     hitch_length: float
     reason: str
     method: str
+    origin: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         """Check the types, the time interval and the hitch length."""
@@ -223,13 +227,13 @@ class Segment:
     def to_physical(self, zeta_unit: np.ndarray) -> np.ndarray:
         """Convert unit-model configurations to physical ones (positions times L)."""
         out = np.array(zeta_unit, dtype=float, copy=True)
-        out[..., :2] *= self.hitch_length
+        out[..., :2] = out[..., :2] * self.hitch_length + np.asarray(self.origin)
         return out
 
     def to_unit(self, zeta: np.ndarray) -> np.ndarray:
         """Convert physical configurations to the unit model (positions divided by L)."""
         out = np.array(zeta, dtype=float, copy=True)
-        out[..., :2] /= self.hitch_length
+        out[..., :2] = (out[..., :2] - np.asarray(self.origin)) / self.hitch_length
         return out
 
     def configuration(self, t: np.ndarray) -> np.ndarray:
