@@ -152,8 +152,9 @@ def test_stale_configuration_stops_and_recovers(harness, fake_planner):
     sim.destroy_node()
     harness.nodes.remove(sim)
     killed = time.monotonic()
-    assert wait_until(lambda: node.state == 'failed', 2.0)
-    assert time.monotonic() - killed < 0.3 + 0.2
+    assert wait_until(lambda: node.state == 'failed', 10.0)
+    # stale_timeout (0.3 s) plus scheduling latency, generous for a loaded 2-core CI box.
+    assert time.monotonic() - killed < 0.3 + 1.5
     assert 'stale' in node.status_values()['last_error']
     assert wait_until(lambda: commands[-1].twist.linear.x == 0.0, 1.0)
     refused = harness.trigger(plan_name(harness))

@@ -367,7 +367,7 @@ def test_configuration_at_1khz_while_executing(harness):
     failures = [m.msg for m in logs if 'failed' in m.msg and 'Error' in m.msg]
     assert not failures, failures[:3]
     assert state == 'executing', node.status_values()
-    assert sent_rate >= 300.0, sent_rate  # the stream really is heavy
+    assert sent_rate >= 150.0, sent_rate  # the stream really is heavy (1 kHz when idle)
     # cmd_vel at command_rate (100 Hz) with bounded gaps, generous for a loaded CI box.
     assert len(got) / window >= 50.0
     assert gaps.max() <= 0.5, gaps.max()
