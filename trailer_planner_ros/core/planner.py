@@ -344,7 +344,7 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
 def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
          mode: str = 'gentle', duration: float | None = None,
          max_speed: float | None = None, max_yaw_rate: float | None = None,
-         hitch_length: float = 1.0, time_limit: float = 2.0, max_charts: int = 8,
+         hitch_length: float = 1.0, time_limit: float = 10.0, max_charts: int = 8,
          allow_fold: bool = True) -> Plan:
     """Plan an exact motion of the n-trailer from ``start`` to ``goal``.
 
@@ -366,7 +366,8 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     hitch_length : float
         L in m (> 0).
     time_limit : float
-        Wall-time budget of the search in s (> 0).
+        Wall-time budget of the search in s (> 0). Generous by default so that the gentle
+        optimiser stops on its iteration bounds, not on the clock, even on a loaded machine.
     max_charts : int
         Most charts of a chain (≥ 2).
     allow_fold : bool
