@@ -28,7 +28,7 @@ os.environ.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
 import rclpy  # noqa: E402  (after the environment is set)
 from rclpy.callback_groups import ReentrantCallbackGroup  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
@@ -50,13 +50,13 @@ def wait_until(predicate: Callable[[], Any], timeout: float, period: float = 0.0
 
 
 class Harness:
-    """A Context, an executor thread and the nodes of one test."""
+    """A Context, a single-threaded executor thread and the nodes of one test."""
 
     def __init__(self) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
         self.namespace = f'/t{os.getpid()}_{next(_namespaces)}'
-        self.executor = MultiThreadedExecutor(num_threads=6, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes: list = []
         self.group = ReentrantCallbackGroup()
         self._clients: dict = {}

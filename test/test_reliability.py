@@ -382,7 +382,7 @@ def test_configuration_at_1khz_while_executing(harness):
 
 @pytest.mark.timeout(180)
 def test_sequential_plan_calls_leak_nothing(harness):
-    """Check RSS, ROS entities and futures over 200 sequential ``~/plan`` calls."""
+    """Check RSS, ROS entities, executor tasks and the planning process over 200 plans."""
     ns = harness.namespace
     node = planner(harness, dict(QUIET, goal=[0.1, 0.0, 0.0, 0.0, 0.0]))
     plan = harness.client.create_client(Trigger, f'{ns}/trailer_planner/plan',
@@ -398,7 +398,8 @@ def test_sequential_plan_calls_leak_nothing(harness):
         for i in range(calls):
             if i == warm_up:
                 before, counts = rss_kib(), node_counts(node)
-                futures_before = len(harness.executor._futures)
+                tasks_before = len(harness.executor._tasks)
+                worker_pid = node._workers._process.pid
             goal = [0.1 + 0.001 * (i % 50), 0.0, 0.0, 0.0, 0.0]
             node.set_parameters([Parameter('goal', value=goal)])
             check_plan_answer(harness.call(plan, Trigger.Request(), 30), goal)
@@ -410,8 +411,9 @@ def test_sequential_plan_calls_leak_nothing(harness):
     assert after <= 1.10 * before, (before, after)
     assert node_counts(node) == counts
     assert not plan._pending_requests and not cancel._pending_requests
-    assert wait_until(lambda: len(harness.executor._futures) <= futures_before + 1, 5), \
-        len(harness.executor._futures)
+    assert wait_until(lambda: len(harness.executor._tasks) <= tasks_before + 1, 5), \
+        len(harness.executor._tasks)
+    assert node._workers._process.pid == worker_pid  # one planning process throughout
 
 
 @pytest.mark.timeout(150)

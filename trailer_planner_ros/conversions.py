@@ -34,8 +34,8 @@ __all__ = [
     'configuration_names', 'configuration_from_joint_state', 'offsets_from_joint_state',
     'joint_state_from_configuration', 'twist_from_commands', 'commands_from_twist',
     'time_to_ns', 'ns_to_time', 'path_from_plan', 'trajectory_from_plan', 'body_positions',
-    'markers_for', 'diagnostic_array', 'plan_summary', 'plan_response_json', 'error_json',
-    'cancel_json', 'reset_json', 'BASE_FRAME', 'MAX_SAMPLES',
+    'markers_for', 'plan_path_xy', 'diagnostic_array', 'plan_summary', 'plan_response_json',
+    'error_json', 'cancel_json', 'reset_json', 'BASE_FRAME', 'MAX_SAMPLES',
 ]
 
 #: Frame of the car, used in cmd_vel headers.
@@ -274,12 +274,27 @@ def _body_markers(ns: str, zeta: np.ndarray, hitch_length: float, header: Header
     return out
 
 
+def plan_path_xy(plan: Any) -> np.ndarray:
+    """Sample the last trailer's axle along ``plan`` for the path marker.
+
+    Returns
+    -------
+    numpy.ndarray, shape (k, 2)
+        (x, y) in m, at most 1000 points (20 Hz for plans up to 50 s).
+    """
+    samples = _sample(plan, 20.0, 1000)
+    return np.asarray(samples.configuration, dtype=float)[:, :2]
+
+
 def markers_for(zeta: Optional[ArrayLike], hitch_length: float, frame_id: str,
                 stamp_ns: int, plan: Any = None,
-                goal: Optional[ArrayLike] = None) -> MarkerArray:
+                goal: Optional[ArrayLike] = None,
+                path_xy: Optional[ArrayLike] = None) -> MarkerArray:
     """Build RViz markers: bodies and hitches at ``zeta``, the plan's path, the goal.
 
     Any of ``zeta``, ``plan`` and ``goal`` may be ``None``; their markers are left out.
+    ``path_xy`` (shape (k, 2), from :func:`plan_path_xy`) is the plan's path sampled
+    beforehand, so that a caller publishing markers often samples each plan once.
     """
     header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
     array = MarkerArray()
@@ -299,14 +314,13 @@ def markers_for(zeta: Optional[ArrayLike], hitch_length: float, frame_id: str,
             hitches.points.append(Point(x=float(b[0]), y=float(b[1]), z=0.1 * hitch_length))
         items.append(hitches)
     if plan is not None:
-        samples = _sample(plan, 20.0, 1000)
+        xy = plan_path_xy(plan) if path_xy is None else np.asarray(path_xy, dtype=float)
         path = Marker(header=header, ns='path', id=0, type=Marker.LINE_STRIP,
                       action=Marker.ADD)
         path.scale.x = 0.03 * hitch_length
         path.color = ColorRGBA(r=0.9, g=0.5, b=0.1, a=1.0)
         path.pose.orientation.w = 1.0
-        path.points = [Point(x=float(c[0]), y=float(c[1]), z=0.0)
-                       for c in np.asarray(samples.configuration)]
+        path.points = [Point(x=float(c[0]), y=float(c[1]), z=0.0) for c in xy]
         items.append(path)
     if goal is not None:
         items += _body_markers('goal', np.asarray(goal, dtype=float), hitch_length, header,

@@ -142,6 +142,12 @@ PLANNER_PARAMETERS: tuple = (
     ParamSpec('stale_timeout', 'double', 0.5,
               'largest age of the latest configuration (node time and wall time) before '
               'execution stops with zero velocity and fails', 's', 0.01, 60.0),
+    ParamSpec('planning_time_limit', 'double', 10.0,
+              'time budget of one plan (the planner returns its best exact plan, or an '
+              'error, by then)', 's', 0.1, 600.0),
+    ParamSpec('planning_process', 'bool', True,
+              'plan in a separate worker process, so that planning does not delay cmd_vel '
+              '(read-only)', read_only=True),
 )
 
 #: Parameters of the simulator node, in declaration order.

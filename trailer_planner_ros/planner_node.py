@@ -19,11 +19,14 @@ preempt the same way: stop, then plan from the stopped configuration. When the l
 configuration is older than ``stale_timeout`` (node time or wall time) the node
 commands zero velocity and reports ``failed``.
 
-Threads. Control (command timer, configuration subscription, ``~/cancel``), planning
-(``~/plan``, ``goal``, replanning) and monitoring (wall-clock watchdog and status) run
-in three mutually exclusive callback groups under a multi-threaded executor, so
-planning never delays a command tick. Every callback catches its exceptions: bad input
-is logged with its reason and the node keeps working.
+Threads. Every callback is short, so the node runs under a single-threaded executor
+(rclpy's multi-threaded executor costs milliseconds per callback in Python). Planning
+(``~/plan``, ``goal``, replanning) runs on the node's own planning thread, one job at a
+time: ``~/plan`` is an ``async`` service callback that awaits its job, so the command
+timer, the configuration subscription, ``~/cancel`` and the wall-clock watchdog keep
+running while a plan is computed. The three callback groups still make the node safe
+under a multi-threaded executor. Every callback catches its exceptions: bad input is
+logged with its reason and the node keeps working.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from collections import deque
 from dataclasses import dataclass, field
 import itertools
 import math
+import queue
 import sys
 import threading
 import time
@@ -41,9 +45,10 @@ import numpy as np
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 from rcl_interfaces.msg import SetParametersResult
@@ -58,6 +63,7 @@ from visualization_msgs.msg import MarkerArray
 from . import conversions, params
 from .core import ChartDomainError, ConfigurationError, TrailerPlannerError
 from .integration import integrate_commands, rk4
+from .planning_process import PlanningProcess, PlanningProcessError
 
 __all__ = ['TrailerPlannerNode', 'main', 'IDLE', 'EXECUTING', 'DONE', 'FAILED']
 
@@ -76,15 +82,16 @@ HISTORY = 256
 WATCHDOG_RATE = 20.0
 #: Distance (max-abs, m and rad) below which the goal counts as already reached.
 GOAL_REACHED = 1e-9
+#: Seconds that destroy_node waits for a running planning job to end.
+WORKER_JOIN_TIMEOUT = 5.0
 
 
-def make_plan(*args: Any, **kwargs: Any) -> Any:
-    """Call :func:`trailer_planner_ros.core.plan` (imported on first use)."""
+def make_plan(*args: Any, workers: Optional[PlanningProcess] = None, **kwargs: Any) -> Any:
+    """Call :func:`trailer_planner_ros.core.plan`, in ``workers`` when given."""
     from . import core
-    planner = getattr(core, 'plan', None)
-    if planner is None:  # a core that does not re-export it (yet)
-        from .core.planner import plan as planner
-    return planner(*args, **kwargs)
+    if workers is None:
+        return core.plan(*args, **kwargs)
+    return workers.run(core.plan, *args, **kwargs)
 
 
 @dataclass
@@ -188,6 +195,16 @@ class TrailerPlannerNode(Node):
         self._visuals: Any = None
         self._visual_trigger = self.create_guard_condition(
             self._on_visuals, callback_group=self._monitor)
+        self._marker_path: tuple = (None, None)  # (plan, its sampled path) for markers
+        # Planning thread: jobs run one at a time, off the executor's thread; a job
+        # that answers ~/plan wakes the executor through this guard condition.
+        self._workers: Optional[PlanningProcess] = (
+            PlanningProcess() if bool(values['planning_process']) else None)
+        self._jobs: queue.Queue = queue.Queue()
+        self._wake = self.create_guard_condition(lambda: None, callback_group=self._monitor)
+        self._worker = threading.Thread(target=self._work, daemon=True,
+                                        name=f'{self.get_name()}_planning')
+        self._worker.start()
         self._timer = self.create_timer(1.0 / float(values['command_rate']), self._on_tick,
                                         callback_group=self._control)
         self.create_timer(1.0 / WATCHDOG_RATE, self._on_watchdog,
@@ -386,7 +403,8 @@ class TrailerPlannerNode(Node):
         duration = 0.0 if replan else float(v['duration'])
         arguments = dict(mode=str(v['mode']), max_speed=float(v['max_speed']),
                          max_yaw_rate=float(v['max_yaw_rate']),
-                         hitch_length=float(v['hitch_length']))
+                         hitch_length=float(v['hitch_length']),
+                         time_limit=float(v['planning_time_limit']), workers=self._workers)
         plan = make_plan(start, goal, duration=duration if duration > 0.0 else None,
                          **arguments)
         shortest = MIN_REPLAN_PERIODS * self._period_ns * 1e-9
@@ -573,7 +591,20 @@ class TrailerPlannerNode(Node):
         return response
 
     # ------------------------------------------------------------------ planning
-    def _on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+    async def _on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        """Serve ``~/plan``: the plan is computed on the planning thread, awaited here."""
+        try:
+            done = Future()
+            self._submit(lambda: self._plan_request(response), done)
+            return await done
+        except Exception as exc:  # never let an exception escape a callback
+            self.get_logger().error(f'~/plan failed: {exc!r}')
+            response.success = False
+            response.message = self._refusal('InternalError', repr(exc))
+            return response
+
+    def _plan_request(self, response: Trigger.Response) -> Trigger.Response:
+        """Fill the ``~/plan`` response (runs on the planning thread)."""
         try:
             goal = self._values.get('goal')
             if goal is None:
@@ -585,11 +616,50 @@ class TrailerPlannerNode(Node):
         except _PlanRefused as exc:
             response.success = False
             response.message = self._refusal(exc.kind, str(exc))
-        except Exception as exc:  # never let an exception escape a callback
+        except Exception as exc:
             self.get_logger().error(f'~/plan failed: {exc!r}')
             response.success = False
             response.message = self._refusal('InternalError', repr(exc))
         return response
+
+    # ----------------------------------------------------------- planning thread
+    def _submit(self, job: Any, done: Optional[Future] = None) -> None:
+        """Queue ``job`` for the planning thread; ``done`` receives its result."""
+        if not self._worker.is_alive():
+            raise RuntimeError('the planning thread has stopped (node destroyed?)')
+        self._jobs.put((job, done))
+
+    def _work(self) -> None:
+        """Run queued planning jobs until destroy_node queues None."""
+        while True:
+            item = self._jobs.get()
+            if item is None:
+                return
+            job, done = item
+            try:
+                result = job()
+            except Exception as exc:  # jobs catch their own; this is a last resort
+                self.get_logger().error(f'planning job failed: {exc!r}')
+                result = None
+                if done is not None:
+                    done.set_exception(exc)
+            else:
+                if done is not None:
+                    done.set_result(result)
+            if done is not None:
+                try:
+                    self._wake.trigger()  # let the executor resume the awaiting callback
+                except Exception:
+                    pass  # destroyed meanwhile
+
+    def destroy_node(self) -> None:
+        """Stop the planning thread (bounded wait), then destroy the node."""
+        self._jobs.put(None)
+        if self._workers is not None:
+            self._workers.close()  # a plan in progress fails at once
+        if self._worker is not threading.current_thread():
+            self._worker.join(timeout=WORKER_JOIN_TIMEOUT)
+        super().destroy_node()
 
     def _refusal(self, kind: str, reason: str) -> str:
         self._reject(f'plan refused: {reason}')
@@ -618,6 +688,12 @@ class TrailerPlannerNode(Node):
             self.get_logger().error(f'goal callback failed: {exc!r}')
 
     def _on_goal_trigger(self) -> None:
+        try:
+            self._submit(self._plan_pending_goal)
+        except Exception as exc:
+            self.get_logger().error(f'planning for a new goal failed: {exc!r}')
+
+    def _plan_pending_goal(self) -> None:
         try:
             goal, self._pending_goal = self._pending_goal, None
             if goal is not None:
@@ -673,6 +749,10 @@ class TrailerPlannerNode(Node):
             if preempted:
                 self._fail(f'replanning for {origin} failed: {exc}')
             raise _PlanRefused('InvalidPlan', str(exc)) from None
+        except PlanningProcessError as exc:
+            if preempted:
+                self._fail(f'replanning for {origin} failed: {exc}')
+            raise _PlanRefused('PlanningProcessError', str(exc)) from None
         self._install(plan, goal, 0)
         self.get_logger().info(
             f'executing a {plan.duration:.3f} s plan ({len(plan.segments)} segments, '
@@ -681,6 +761,12 @@ class TrailerPlannerNode(Node):
         return message
 
     def _on_replan(self) -> None:
+        try:
+            self._submit(self._replan)
+        except Exception as exc:
+            self.get_logger().error(f'replanning failed: {exc!r}')
+
+    def _replan(self) -> None:
         try:
             with self._lock:
                 ex = self._execution
@@ -698,7 +784,7 @@ class TrailerPlannerNode(Node):
                 return
             try:
                 plan = self._plan(start, goal, replan=True)
-            except (TrailerPlannerError, ValueError) as exc:
+            except (TrailerPlannerError, ValueError, PlanningProcessError) as exc:
                 self._fail(f'replanning failed ({reason}): {exc}')
                 return
             with self._lock:
@@ -730,10 +816,13 @@ class TrailerPlannerNode(Node):
                     with self._lock:
                         plan = self._last_plan
                         ex = self._execution
+                    if plan is not None and self._marker_path[0] is not plan:
+                        self._marker_path = (plan, conversions.plan_path_xy(plan))
                     self._markers_pub.publish(conversions.markers_for(
                         meas.zeta, float(self._values['hitch_length']),
                         str(self._values['frame_id']), self._now_ns(), plan,
-                        None if ex is None else ex.goal))
+                        None if ex is None else ex.goal,
+                        path_xy=self._marker_path[1] if plan is not None else None))
         except Exception as exc:
             self.get_logger().error(f'watchdog failed: {exc!r}')
 
@@ -801,7 +890,7 @@ def main(args: Optional[list] = None) -> int:
     code = 0
     try:
         node = TrailerPlannerNode()
-        executor = MultiThreadedExecutor(num_threads=4)
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

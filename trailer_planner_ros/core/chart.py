@@ -380,6 +380,10 @@ class Chart:
     def __repr__(self) -> str:
         return f'Chart(pattern={str(self.pattern)!r}, base={self.base.tolist()!r})'
 
+    def __reduce__(self) -> tuple:
+        """Pickle as (base, pattern): the compiled functions are rebuilt (and cached)."""
+        return (Chart, (self.base.copy(), str(self.pattern)))
+
     # -- evaluation helpers --------------------------------------------------------------
     def _check(self, zeta: ArrayLike, name: str = 'configuration'
                ) -> np.ndarray:

@@ -44,6 +44,10 @@ class ChartDomainError(TrailerPlannerError):
         super().__init__(message)
         self.joint = joint
 
+    def __reduce__(self) -> tuple:
+        """Pickle with the joint (errors travel from the planning process)."""
+        return (type(self), (str(self), self.joint))
+
 
 class UnreachableError(TrailerPlannerError):
     """No plan within the planner's limits reaches the goal; the message says why."""

@@ -1,0 +1,23 @@
+"""Functions the planning-process tests run in the worker (imported there by name)."""
+
+from __future__ import annotations
+
+import os
+import time
+
+
+def sleep_for(seconds: float, time_limit: float) -> float:
+    """Sleep ``seconds`` (ignoring ``time_limit``) and return them."""
+    time.sleep(seconds)
+    return seconds
+
+
+def exit_now(time_limit: float) -> None:
+    """End the worker process abruptly."""
+    os._exit(3)
+
+
+def print_and_return(value: int, time_limit: float) -> int:
+    """Print to stdout (which must not corrupt the reply stream), then return ``value``."""
+    print('noise on stdout')
+    return value

@@ -1,0 +1,85 @@
+"""The planning worker process: results, errors, crashes and hangs (no ROS)."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from trailer_planner_ros import planning_process
+from trailer_planner_ros.core import ChartDomainError, UnreachableError, plan
+from trailer_planner_ros.planning_process import PlanningProcess, PlanningProcessError
+
+pytestmark = pytest.mark.timeout(120)
+
+START = [0.0, 0.0, 0.0, 0.0, math.pi / 4]
+GOAL = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+@pytest.fixture
+def worker(monkeypatch):
+    """Yield a worker that can also import this folder's helpers; close it after."""
+    monkeypatch.setenv('PYTHONPATH', HERE)
+    process = PlanningProcess()
+    try:
+        yield process
+    finally:
+        process.close()
+
+
+def test_plan_from_the_worker_equals_the_plan_made_here(worker):
+    here = plan(START, GOAL, mode='minimal', duration=1.0, time_limit=30.0)
+    there = worker.run(plan, START, GOAL, mode='minimal', duration=1.0, time_limit=30.0)
+    t = np.linspace(0.0, 1.0, 11)
+    np.testing.assert_allclose(there.configuration(t), here.configuration(t), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(there.commands(t)), np.asarray(here.commands(t)),
+                               atol=1e-9)
+    assert there.configuration(1.0) == pytest.approx(GOAL, abs=1e-9)
+
+
+def test_planning_errors_come_through_with_type_and_message(worker):
+    with pytest.raises(UnreachableError, match='too short for the velocity limits'):
+        worker.run(plan, START, GOAL, mode='gentle', duration=0.5, max_speed=1.0,
+                   max_yaw_rate=1.0, time_limit=30.0)
+    # the worker is still there for the next call
+    assert worker.run(plan, START, GOAL, mode='minimal', duration=1.0,
+                      time_limit=30.0).duration == 1.0
+
+
+def test_chart_domain_error_keeps_its_joint_through_pickling():
+    import pickle
+    error = pickle.loads(pickle.dumps(ChartDomainError('at joint 2', joint=2)))
+    assert isinstance(error, ChartDomainError) and error.joint == 2
+    assert str(error) == 'at joint 2'
+
+
+def test_a_dead_worker_is_reported_then_restarted(worker):
+    import planning_helpers
+    with pytest.raises(PlanningProcessError, match='died'):
+        worker.run(planning_helpers.exit_now, time_limit=5.0)
+    assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
+
+
+def test_a_hung_worker_is_ended_after_its_time_limit_and_grace(worker, monkeypatch):
+    import planning_helpers
+    monkeypatch.setattr(planning_process, 'GRACE', 0.5)
+    assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=0.1) == 0.0  # started
+    with pytest.raises(PlanningProcessError, match=r'no answer within 0.1 s \+ 0.5 s'):
+        worker.run(planning_helpers.sleep_for, 30.0, time_limit=0.1)
+    assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
+
+
+def test_stdout_noise_in_the_worker_does_not_corrupt_replies(worker):
+    import planning_helpers
+    assert worker.run(planning_helpers.print_and_return, 7, time_limit=5.0) == 7
+    assert worker.run(planning_helpers.print_and_return, 8, time_limit=5.0) == 8
+
+
+def test_a_closed_worker_refuses_calls():
+    process = PlanningProcess()
+    process.close()
+    with pytest.raises(PlanningProcessError, match='shut down'):
+        process.run(plan, START, GOAL, duration=1.0, time_limit=1.0)
