@@ -82,6 +82,8 @@ HISTORY = 256
 WATCHDOG_RATE = 20.0
 #: Distance (max-abs, m and rad) below which the goal counts as already reached.
 GOAL_REACHED = 1e-9
+#: Interpreter switch interval (s) set by :func:`main` (the node's own process).
+SWITCH_INTERVAL = 5e-4
 #: Seconds that destroy_node waits for a running planning job to end.
 WORKER_JOIN_TIMEOUT = 5.0
 
@@ -193,9 +195,7 @@ class TrailerPlannerNode(Node):
         self._replan_trigger = self.create_guard_condition(
             self._on_replan, callback_group=self._planning)
         self._visuals: Any = None
-        self._visual_trigger = self.create_guard_condition(
-            self._on_visuals, callback_group=self._monitor)
-        self._marker_path: tuple = (None, None)  # (plan, its sampled path) for markers
+        self._static_markers: tuple = (None, None, [])  # (plan, goal, their markers)
         # Planning thread: jobs run one at a time, off the executor's thread; a job
         # that answers ~/plan wakes the executor through this guard condition.
         self._workers: Optional[PlanningProcess] = (
@@ -372,10 +372,12 @@ class TrailerPlannerNode(Node):
             if old is not None:
                 old.hold_event.set()
         self._visuals = (plan, np.array(goal, dtype=float), self._now_ns())
-        self._visual_trigger.trigger()  # published from the monitor group, off this path
+        # Published by the planning thread once the current job (and its ~/plan
+        # answer) is done: building them takes milliseconds, off the control path.
+        self._submit(self._publish_visuals)
         self._publish_status()
 
-    def _on_visuals(self) -> None:
+    def _publish_visuals(self) -> None:
         """Publish planned_path, planned_trajectory and markers of the latest plan."""
         try:
             pending, self._visuals = self._visuals, None
@@ -383,12 +385,18 @@ class TrailerPlannerNode(Node):
                 return
             plan, goal, stamp = pending
             frame = str(self._values['frame_id'])
-            self._path_pub.publish(conversions.path_from_plan(plan, stamp, frame))
-            self._trajectory_pub.publish(conversions.trajectory_from_plan(plan, stamp, frame))
+            static = conversions.markers_for(None, float(self._values['hitch_length']),
+                                             frame, stamp, plan, goal).markers
+            self._static_markers = (plan, goal, static)
             meas = self._latest
-            self._markers_pub.publish(conversions.markers_for(
-                None if meas is None else meas.zeta, float(self._values['hitch_length']),
-                frame, stamp, plan, goal))
+            self._publish_markers(None if meas is None else meas.zeta)
+            # Long plans take tens of ms to convert: a planning request that arrives
+            # meanwhile goes first (its plan replaces these messages anyway).
+            if self._jobs.empty():
+                self._path_pub.publish(conversions.path_from_plan(plan, stamp, frame))
+            if self._jobs.empty():
+                self._trajectory_pub.publish(
+                    conversions.trajectory_from_plan(plan, stamp, frame))
         except Exception as exc:  # visualisation must never stop execution
             self.get_logger().error(f'publishing the plan failed: {exc!r}')
 
@@ -813,18 +821,20 @@ class TrailerPlannerNode(Node):
             if self._watchdog_count % 4 == 0:
                 self._publish_status()
                 if meas is not None:
-                    with self._lock:
-                        plan = self._last_plan
-                        ex = self._execution
-                    if plan is not None and self._marker_path[0] is not plan:
-                        self._marker_path = (plan, conversions.plan_path_xy(plan))
-                    self._markers_pub.publish(conversions.markers_for(
-                        meas.zeta, float(self._values['hitch_length']),
-                        str(self._values['frame_id']), self._now_ns(), plan,
-                        None if ex is None else ex.goal,
-                        path_xy=self._marker_path[1] if plan is not None else None))
+                    self._publish_markers(meas.zeta)
         except Exception as exc:
             self.get_logger().error(f'watchdog failed: {exc!r}')
+
+    def _publish_markers(self, zeta: Optional[np.ndarray]) -> None:
+        """Publish the bodies at ``zeta`` with the latest plan's path and goal markers.
+
+        The plan's markers are built once per plan (by the planning thread), so this
+        costs only the body markers.
+        """
+        array = conversions.markers_for(zeta, float(self._values['hitch_length']),
+                                        str(self._values['frame_id']), self._now_ns())
+        array.markers = list(array.markers) + list(self._static_markers[2])
+        self._markers_pub.publish(array)
 
     def status_values(self) -> dict:
         """Return the current status fields (as published on ``status``)."""
@@ -885,6 +895,9 @@ class TrailerPlannerNode(Node):
 
 def main(args: Optional[list] = None) -> int:
     """Run the planner node (console script ``trailer_planner``)."""
+    # The planning thread hands the interpreter lock to the command timer within
+    # 0.5 ms (Python's default switch interval, 5 ms, would show as cmd_vel jitter).
+    sys.setswitchinterval(SWITCH_INTERVAL)
     rclpy.init(args=args)
     node = None
     code = 0

@@ -1,0 +1,149 @@
+"""The 500 seeded random start/goal pairs of issue 3, planned and executed in closed loop.
+
+Run: ``python bench/bench_random_pairs.py [--pairs 500] [--jobs 2] [--mode gentle]
+[--time-limit 30] [--out bench/results/random_pairs]``.
+
+Pairs as in ``bench_planner.random_case``: n = 1..5 in turn, ξ in [−1, 1]², θ0 in
+[−1, 1], hitch angles in [−2, 2], every fourth pair with one joint exactly on the
+singular locus (±π/2) at the start or at the goal; T = 1 s, L = 1 m. Each pair is
+planned (``plan(..., duration=1)``), then executed in closed loop on the original
+trailer equations (:func:`execute`, DOP853, rtol = atol = 1e-12). Reported per n: pairs
+planned, the error that made the others fail, the closed-loop final error
+distribution (max over coordinates), segment counts, the smallest chart margin and the
+planning CPU time. Writes ``<out>.md`` (table) and ``<out>.json`` (every pair).
+"""
+
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor
+import json
+import os
+import platform
+import sys
+import time
+import warnings
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_planner import random_case  # noqa: E402
+from trailer_planner_ros.core import TrailerPlannerError, execute, plan  # noqa: E402
+
+MAX_TRAILERS = 5
+#: Largest accepted closed-loop final error (issue 3).
+ERROR_BOUND = 1e-7
+
+
+def pairs(count: int) -> list:
+    """Return ``count`` seeded pairs: (index, n, singular, start, goal)."""
+    rngs = {n: np.random.default_rng(5000 + n) for n in range(1, MAX_TRAILERS + 1)}
+    out = []
+    for index in range(count):
+        n = index % MAX_TRAILERS + 1
+        singular = (index // MAX_TRAILERS) % 4 == 0
+        start, goal = random_case(rngs[n], n, singular)
+        out.append((index, n, singular, start.tolist(), goal.tolist()))
+    return out
+
+
+def run_pair(case: tuple, mode: str, time_limit: float) -> dict:
+    """Plan and execute one pair; return its record."""
+    warnings.filterwarnings('ignore')
+    index, n, singular, start, goal = case
+    record: dict = {'index': index, 'n': n, 'singular': singular, 'start': start,
+                    'goal': goal}
+    began = time.process_time()
+    try:
+        result = plan(start, goal, mode=mode, duration=1.0, time_limit=time_limit)
+    except TrailerPlannerError as exc:
+        record.update(planned=False, error=type(exc).__name__, reason=str(exc)[:300],
+                      cpu_s=time.process_time() - began)
+        return record
+    record.update(planned=True, cpu_s=time.process_time() - began,
+                  segments=len(result.segments), margin=float(result.min_chart_margin),
+                  effort=float(result.effort))
+    try:
+        final = execute(result).final
+        record['final_error'] = float(np.max(np.abs(np.asarray(final) - np.asarray(goal))))
+    except TrailerPlannerError as exc:
+        record.update(final_error=float('inf'), execute_error=f'{type(exc).__name__}: {exc}')
+    return record
+
+
+def _quantiles(values: list, qs: tuple = (0.5, 0.95, 1.0)) -> str:
+    if not values:
+        return '–'
+    return ', '.join(f'{v:.2g}' for v in np.quantile(values, qs))
+
+
+def table(records: list, mode: str, jobs: int, elapsed: float) -> str:
+    """Markdown summary of ``records``."""
+    load = os.getloadavg()[0] if hasattr(os, 'getloadavg') else float('nan')
+    lines = [
+        f'machine: {platform.machine()}, {os.cpu_count()} CPUs, load average {load:.1f}, '
+        f'python {platform.python_version()}; mode {mode}, T = 1 s, L = 1 m; '
+        f'{len(records)} pairs in {elapsed:.0f} s on {jobs} processes',
+        '',
+        '| n | pairs | planned | final error ≤ 1e-7 | final error (median, p95, max) '
+        '| segments (median, max) | min margin (min, median) | CPU s (median, p95, max) '
+        '| failures |',
+        '|---|---|---|---|---|---|---|---|---|',
+    ]
+    for n in range(1, MAX_TRAILERS + 1):
+        rows = [r for r in records if r['n'] == n]
+        done = [r for r in rows if r['planned']]
+        errors = [r['final_error'] for r in done]
+        good = sum(e <= ERROR_BOUND for e in errors)
+        segments = [r['segments'] for r in done]
+        margins = [r['margin'] for r in done]
+        failures: dict = {}
+        for r in rows:
+            if not r['planned']:
+                failures[r['error']] = failures.get(r['error'], 0) + 1
+        lines.append(
+            f'| {n} | {len(rows)} | {len(done)} | {good} | {_quantiles(errors)} | '
+            + (f'{int(np.median(segments))}, {max(segments)}' if segments else '–') + ' | '
+            + (f'{min(margins):.3g}, {np.median(margins):.3g}' if margins else '–') + ' | '
+            + _quantiles([r['cpu_s'] for r in rows]) + ' | '
+            + (', '.join(f'{k} {v}' for k, v in sorted(failures.items())) or '–') + ' |')
+    total = sum(r['planned'] for r in records)
+    good = sum(r['planned'] and r['final_error'] <= ERROR_BOUND for r in records)
+    singular = [r for r in records if r['singular']]
+    lines += ['', f'All: {total}/{len(records)} planned, {good} with final error ≤ 1e-7; '
+              f'pairs with a joint on the locus: {sum(r["planned"] for r in singular)}/'
+              f'{len(singular)} planned.']
+    return '\n'.join(lines) + '\n'
+
+
+def main() -> int:
+    """Run the pairs and write the tables."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--pairs', type=int, default=500)
+    parser.add_argument('--jobs', type=int, default=2)
+    parser.add_argument('--mode', default='gentle')
+    parser.add_argument('--time-limit', type=float, default=30.0)
+    parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
+                                                      'random_pairs'))
+    args = parser.parse_args()
+    cases = pairs(args.pairs)
+    started = time.monotonic()
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        futures = [pool.submit(run_pair, case, args.mode, args.time_limit) for case in cases]
+        records = []
+        for k, future in enumerate(futures):
+            records.append(future.result())
+            if (k + 1) % 25 == 0:
+                print(f'{k + 1}/{len(cases)} pairs, {time.monotonic() - started:.0f} s',
+                      file=sys.stderr, flush=True)
+    text = table(records, args.mode, args.jobs, time.monotonic() - started)
+    print(text)
+    with open(args.out + '.md', 'w', encoding='utf-8') as stream:
+        stream.write(text)
+    with open(args.out + '.json', 'w', encoding='utf-8') as stream:
+        json.dump(records, stream, indent=1)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
