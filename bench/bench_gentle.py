@@ -24,6 +24,7 @@ import argparse
 import math
 import os
 import platform
+import sys
 import time
 import warnings
 
@@ -31,6 +32,9 @@ import numpy as np
 
 from trailer_planner_ros.core import TrailerPlannerError, plan
 from trailer_planner_ros.core import planner as planner_module
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_planner import random_case  # noqa: E402  (the same seeded pairs)
 
 _GOAL = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
 FIGURES = {
@@ -52,23 +56,6 @@ def _timed_gentle(function):
             _GENTLE_TIME[0] += time.perf_counter() - started
             _GENTLE_TIME[1] += time.process_time() - cpu
     return wrapper
-
-
-def random_case(rng: np.random.Generator, n: int, singular: bool) -> tuple:
-    """Draw a random start/goal pair; with ``singular`` one joint is at ±π/2 at one end."""
-    def configuration(on_locus: int | None) -> np.ndarray:
-        xy = rng.uniform(-1.0, 1.0, 2)
-        theta0 = rng.uniform(-1.0, 1.0)
-        hitch = rng.uniform(-2.0, 2.0, n)
-        if on_locus is not None:
-            hitch[on_locus] = rng.choice([-1.0, 1.0]) * math.pi / 2
-        return np.concatenate([xy, [theta0], theta0 + np.cumsum(hitch)])
-
-    joint = int(rng.integers(n)) if singular and n > 0 else None
-    at_start = bool(rng.integers(2))
-    start = configuration(joint if at_start else None)
-    goal = configuration(None if at_start else joint)
-    return start, goal
 
 
 def timed_plan(start, goal, mode: str, repeat: int = 1):

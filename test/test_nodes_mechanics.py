@@ -8,6 +8,7 @@ prediction, the state machine, watchdogs and parameter checks.
 from __future__ import annotations
 
 import json
+import threading
 import time
 
 from geometry_msgs.msg import TwistStamped
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from conftest import wait_until
 from fakes import OpenLoopPlan, wiggle
@@ -197,3 +199,32 @@ def test_simulator_reset_and_disturbance(harness, fake_planner):
     assert response.success
     assert json.loads(response.message)['configuration'] == [0.0] * 5
     assert np.array_equal(sim.configuration, np.zeros(5))
+
+
+def test_control_services_answer_while_a_plan_is_computed(harness, monkeypatch):
+    """Planning runs off the executor: ~/cancel and configurations go on meanwhile."""
+    release = threading.Event()
+    entered = threading.Event()
+
+    def slow_plan(start, goal, **kwargs):
+        entered.set()
+        assert release.wait(30), 'the test never released the planner'
+        return OpenLoopPlan(start, 1.0, wiggle(1.0, 0.2, 0.1), hitch_length=1.0)
+
+    monkeypatch.setattr(planner_node, 'make_plan', slow_plan)
+    node, sim = start(harness)
+    client = harness.client.create_client(Trigger, plan_name(harness),
+                                          callback_group=harness.group)
+    assert client.wait_for_service(timeout_sec=10)
+    pending = client.call_async(Trigger.Request())
+    assert entered.wait(10), 'the plan request did not reach the planner'
+    received = node._latest.received_wall
+    cancel = harness.trigger(f'{harness.namespace}/trailer_planner/cancel', timeout=5)
+    assert cancel.success and json.loads(cancel.message)['was_executing'] is False
+    assert wait_until(lambda: node._latest.received_wall > received, 5), \
+        'configurations stopped while planning'
+    assert not pending.done()
+    release.set()
+    assert wait_until(pending.done, 10)
+    assert pending.result().success, pending.result().message
+    assert wait_until(lambda: node.state == 'done', 30)

@@ -202,3 +202,38 @@ def test_time_limit_bounds_the_search():
     goal = [0.5, 0.0, 0.0, 2.5, 2.5]
     with pytest.raises(UnreachableError, match='time limit'):
         plan(start, goal, mode='gentle', duration=1.0, time_limit=1e-3)
+
+
+@pytest.mark.parametrize('name', sorted(FIGURES))
+def test_paths_grazing_the_chart_boundary_are_refused(name):
+    """A path is refused below the acceptance margin, and accepted at or under its own."""
+    from trailer_planner_ros.core import planner
+    start, goal = (np.array(v) for v in FIGURES[name])
+    chart = select_chart(start, goal)
+    p = chart.phi(start)
+    solution = solve_minimal(chart.pattern.singular, p, chart.phi(goal))[0]
+    trajectory = kr_trajectory(chart.pattern.singular, p, solution.controls)
+    margin = Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin()[0]
+    assert 0.0 < margin < 1.0
+    planner._check_margin(chart, [trajectory], margin)
+    with pytest.raises(UnreachableError, match='comes within margin .* of the chart boundary'):
+        planner._check_margin(chart, [trajectory], 1.01 * margin)
+
+
+@pytest.mark.parametrize('n', [1, 2, 3])
+def test_accepted_plans_keep_the_acceptance_margin(n):
+    """Seeded random pairs: every plan keeps min(ACCEPT_MARGIN, half its end margins)."""
+    from trailer_planner_ros.core.planner import ACCEPT_MARGIN
+    rng = np.random.default_rng(40 + n)
+    for _ in range(3):
+        start = np.concatenate([rng.uniform(-1, 1, 2), [rng.uniform(-1, 1)]])
+        start = np.concatenate([start, start[2] + np.cumsum(rng.uniform(-1.2, 1.2, n))])
+        goal = np.concatenate([rng.uniform(-1, 1, 2), [rng.uniform(-1, 1)]])
+        goal = np.concatenate([goal, goal[2] + np.cumsum(rng.uniform(-1.2, 1.2, n))])
+        result = plan(start, goal, mode='minimal', duration=1.0)
+        for segment in result.segments:
+            ends = segment.chart.margins(np.stack([
+                segment.configuration(np.array(segment.t_start)),
+                segment.configuration(np.array(segment.t_end))]))
+            floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(ends)))
+            assert segment.min_margin()[0] >= floor * (1 - 1e-9)

@@ -20,8 +20,9 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    split at intermediate KR points of the same chart, tried in a fixed order.
 5. **Chains of charts.** When no chart contains both start and goal (θ0 across ±π/2
    between the tan and cot branches, a hitch angle past a sheet's boundary, large
-   rotations) the straight line between them in (ξ, θ0, hitch angles) is cut into
-   2, 3, … pieces until every consecutive pair of way points shares a chart.
+   rotations), or when planning in the common chart fails, the straight line between
+   them in (ξ, θ0, hitch angles) is bisected: each half is planned the same way, and
+   only a half that fails is split again (at most ``max_charts`` spans).
 6. **Time scaling.** Each segment is planned on s ∈ [0, 1]; it executes on
    [t_k, t_k + T_k] with commands divided by T_k. T is given (shared between segments
    in proportion to their need), or the smallest that keeps |v1| ≤ max_yaw_rate and
@@ -61,6 +62,11 @@ GOAL_TOLERANCE = 1e-9
 
 #: Smallest chart margin a minimal-mode path may have anywhere.
 _MARGIN_FLOOR = 1e-6
+#: Smallest chart margin a path may have between its end points; below it the inverse
+#: feedback is so ill-conditioned that a closed loop misses the goal (on the random
+#: benchmark, plans below 1e-3 missed it by more than 1e-7 in 86 of 105 cases). A path
+#: whose own end points lie closer to the boundary is held to half their margin.
+ACCEPT_MARGIN = 1e-3
 
 
 class _Piece:
@@ -255,10 +261,12 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
                            hitch_length: float, deadline: float, allow_fold: bool
                            ) -> list[_Piece]:
     p, q = chart.phi(za), chart.phi(zb)
+    floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(chart.margins(np.stack([za, zb])))))
     try:
         trajectory, method = _single_segment(chart, p, q, mode, hitch_length, deadline)
         if not allow_fold:
             _check_no_fold(chart, [trajectory], za)
+        _check_margin(chart, [trajectory], floor)
         return [_Piece(chart, trajectory, 'single segment', method)]
     except UnreachableError as exc:
         why = str(exc)
@@ -271,12 +279,27 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
             second, m2 = _single_segment(chart, w, q, mode, hitch_length, deadline)
             if not allow_fold:
                 _check_no_fold(chart, [first, second], za)
+            _check_margin(chart, [first, second], floor)
         except UnreachableError:
             continue
         reason = f'via point in chart {chart.pattern} because one segment fails: {why}'
         return [_Piece(chart, first, reason, m1), _Piece(chart, second, reason, m2)]
     raise UnreachableError(f'no single segment or via point reaches the goal in chart '
                            f'{chart.pattern}: {why}')
+
+
+def _check_margin(chart: Chart, trajectories: list[KRTrajectory], floor: float) -> None:
+    """Raise UnreachableError when a path comes closer than ``floor`` to the chart boundary.
+
+    The margin is checked on a grid and refined around its minimum
+    (:meth:`Segment.min_margin`).
+    """
+    for trajectory in trajectories:
+        margin = Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin()[0]
+        if not margin >= floor:
+            raise UnreachableError(f'the path in chart {chart.pattern} comes within margin '
+                                   f'{margin:.3g} of the chart boundary (at least {floor:.3g} '
+                                   'is needed for a well-conditioned closed loop)')
 
 
 def _check_no_fold(chart: Chart, trajectories: list[KRTrajectory], za: np.ndarray) -> None:
@@ -309,35 +332,49 @@ def _way_points(za: np.ndarray, zb: np.ndarray, pieces: int) -> list[np.ndarray]
 def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                deadline: float, max_pieces: int, allow_fold: bool
                ) -> tuple[list[_Piece], str]:
+    """Plan from za to zb: in one chart if possible, else through a chain of charts.
+
+    The chain bisects the straight line in (ξ, θ0, hitch angles) recursively: a span
+    that no chart covers, or that fails in its chart, is split at its midpoint, and
+    only the failing halves are split again (at most ``max_pieces`` spans in all).
+    """
+    budget = [max_pieces]
+    failures: list[str] = []
+    pieces = _plan_span(za, zb, mode, hitch_length, deadline, allow_fold, budget, failures)
+    charts = [pieces[0].chart]
+    for piece in pieces[1:]:
+        if piece.chart is not charts[-1]:
+            charts.append(piece.chart)
+    count = len(pieces)
+    if len(charts) == 1:
+        return pieces, f'{count} segment{"s" if count > 1 else ""} in one chart ' \
+            f'{charts[0].pattern}'
+    patterns = ' -> '.join(str(c.pattern) for c in charts)
+    return pieces, (f'chain of {len(charts)} charts ({patterns}) because {failures[0]}; '
+                    f'{count} segments')
+
+
+def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
+               deadline: float, allow_fold: bool, budget: list[int], failures: list[str]
+               ) -> list[_Piece]:
+    """Plan one span of a chain; ``budget[0]`` is the number of spans still allowed."""
     chart = select_chart(za, zb)
     why = 'no single chart contains both start and goal'
     if chart is not None:
         try:
-            pieces = _plan_in_chart(chart, za, zb, mode, hitch_length, deadline, allow_fold)
-            count = len(pieces)
-            return pieces, (f'{count} segment{"s" if count > 1 else ""} in one chart '
-                            f'{chart.pattern}')
+            return _plan_in_chart(chart, za, zb, mode, hitch_length, deadline, allow_fold)
         except UnreachableError as exc:
             why = str(exc)
-    for count in range(2, max_pieces + 1):
-        if time.perf_counter() > deadline:
-            break
-        points = _way_points(za, zb, count)
-        charts = [select_chart(a, b) for a, b in zip(points[:-1], points[1:])]
-        if any(c is None for c in charts):
-            continue
-        try:
-            pieces = []
-            for c, a, b in zip(charts, points[:-1], points[1:]):
-                assert c is not None
-                pieces += _plan_in_chart(c, a, b, mode, hitch_length, deadline, allow_fold)
-        except UnreachableError:
-            continue
-        patterns = ' -> '.join(str(c.pattern) for c in charts if c is not None)
-        return pieces, (f'chain of {count} charts ({patterns}) because {why}; '
-                        f'{len(pieces)} segments')
-    raise UnreachableError(f'goal not reached within {max_pieces} charts and the time limit: '
-                           f'{why}')
+    failures.append(why)
+    # Splitting turns one span into two: it needs one more span of the budget.
+    if budget[0] < 2 or time.perf_counter() > deadline:
+        raise UnreachableError(f'goal not reached within the chain limit and the time '
+                               f'limit: {failures[0]}')
+    budget[0] -= 1
+    middle = _way_points(za, zb, 2)[1]
+    first = _plan_span(za, middle, mode, hitch_length, deadline, allow_fold, budget, failures)
+    return first + _plan_span(middle, zb, mode, hitch_length, deadline, allow_fold, budget,
+                              failures)
 
 
 # -- the entry point ------------------------------------------------------------------------
