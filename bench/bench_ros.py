@@ -122,6 +122,20 @@ def percentile(values, q) -> float:
     return float(np.percentile(values, q)) if len(values) else float('nan')
 
 
+def first_plan(executor, plan, timeout: float = 30.0):
+    """Call ``~/plan`` until the planner has a configuration (or ``timeout`` s pass).
+
+    This process may hear the simulator before the planner does.
+    """
+    deadline = time.monotonic() + timeout
+    response = call(executor, plan)
+    while (response is not None and not response.success
+           and 'NoConfiguration' in response.message and time.monotonic() < deadline):
+        spin_until(executor, lambda: False, 0.2)
+        response = call(executor, plan)
+    return response
+
+
 def round_trip(node, executor, calls: int, mode: str) -> dict:
     """Measure ``~/plan`` round trips (each followed by ``~/cancel``)."""
     ns = f'/bench_rt_{mode}'
@@ -133,7 +147,7 @@ def round_trip(node, executor, calls: int, mode: str) -> dict:
         node.create_subscription(JointState, f'{ns}/configuration', configs.append, 10)
         assert plan.wait_for_service(timeout_sec=30) and cancel.wait_for_service(30)
         assert spin_until(executor, lambda: bool(configs), 30)
-        call(executor, plan)  # warm-up
+        first_plan(executor, plan)  # warm-up
         call(executor, cancel)
         times, planning = [], []
         for _ in range(calls):
@@ -172,7 +186,7 @@ def jitter(node, executor, seconds: float) -> dict:
         node.create_subscription(JointState, f'{ns}/configuration', configs.append, 10)
         assert plan.wait_for_service(timeout_sec=30)
         assert spin_until(executor, lambda: bool(configs), 30)
-        response = call(executor, plan)
+        response = first_plan(executor, plan)
         assert response is not None and response.success, response
         start = len(received)
         spin_until(executor, lambda: False, seconds)
@@ -211,7 +225,7 @@ def rate_errors(node, executor, rates: List[float]) -> list:
             node.create_subscription(TwistStamped, f'{ns}/cmd_vel', commands.append, 100)
             assert plan.wait_for_service(timeout_sec=30)
             assert spin_until(executor, lambda: bool(configs), 30)
-            response = call(executor, plan)
+            response = first_plan(executor, plan)
             assert response is not None and response.success, response
             duration = json.loads(response.message)['duration']
 
