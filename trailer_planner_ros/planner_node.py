@@ -187,13 +187,9 @@ class TrailerPlannerNode(Node):
         self.create_subscription(JointState, 'goal', self._on_goal, reliable,
                                  callback_group=self._monitor)
         self._pending_goal: Optional[np.ndarray] = None
-        self._goal_trigger = self.create_guard_condition(
-            self._on_goal_trigger, callback_group=self._planning)
         self.create_service(Trigger, '~/plan', self._on_plan, callback_group=self._planning)
         self.create_service(Trigger, '~/cancel', self._on_cancel,
                             callback_group=self._control)
-        self._replan_trigger = self.create_guard_condition(
-            self._on_replan, callback_group=self._planning)
         self._visuals: Any = None
         self._static_markers: tuple = (None, None, [])  # (plan, goal, their markers)
         # Planning thread: jobs run one at a time, off the executor's thread; a job
@@ -530,7 +526,7 @@ class TrailerPlannerNode(Node):
                          replan=True)
         ex.freeze = np.array(meas.zeta, dtype=float)
         ex.hold_event.set()
-        self._replan_trigger.trigger()
+        self._submit(self._replan)
 
     def _start_hold(self, ex: _Execution, reason: str, replan: bool) -> None:
         if not ex.hold:
@@ -548,7 +544,7 @@ class TrailerPlannerNode(Node):
             ex.freeze = np.array(zeta, dtype=float)
             ex.hold_event.set()
             if ex.replan_wanted:
-                self._replan_trigger.trigger()
+                self._submit(self._replan)
 
     def _on_configuration(self, msg: JointState) -> None:
         try:
@@ -691,15 +687,9 @@ class TrailerPlannerNode(Node):
                 return
             # Goals faster than planning coalesce: only the latest one is planned for.
             self._pending_goal = goal
-            self._goal_trigger.trigger()
-        except Exception as exc:
-            self.get_logger().error(f'goal callback failed: {exc!r}')
-
-    def _on_goal_trigger(self) -> None:
-        try:
             self._submit(self._plan_pending_goal)
         except Exception as exc:
-            self.get_logger().error(f'planning for a new goal failed: {exc!r}')
+            self.get_logger().error(f'goal callback failed: {exc!r}')
 
     def _plan_pending_goal(self) -> None:
         try:
@@ -749,30 +739,18 @@ class TrailerPlannerNode(Node):
         try:
             plan = self._plan(start, goal)
             message = conversions.plan_response_json(plan, preempted)
-        except TrailerPlannerError as exc:
+        except (ValueError, PlanningProcessError) as exc:  # TrailerPlannerError too
             if preempted:
                 self._fail(f'replanning for {origin} failed: {exc}')
-            raise _PlanRefused(type(exc).__name__, str(exc)) from None
-        except ValueError as exc:
-            if preempted:
-                self._fail(f'replanning for {origin} failed: {exc}')
-            raise _PlanRefused('InvalidPlan', str(exc)) from None
-        except PlanningProcessError as exc:
-            if preempted:
-                self._fail(f'replanning for {origin} failed: {exc}')
-            raise _PlanRefused('PlanningProcessError', str(exc)) from None
+            named = isinstance(exc, (TrailerPlannerError, PlanningProcessError))
+            kind = type(exc).__name__ if named else 'InvalidPlan'
+            raise _PlanRefused(kind, str(exc)) from None
         self._install(plan, goal, 0)
         self.get_logger().info(
             f'executing a {plan.duration:.3f} s plan ({len(plan.segments)} segments, '
             f'{len(plan.singular_crossings)} singular crossings) from {origin}'
             + (' (preempted the running maneuver)' if preempted else ''))
         return message
-
-    def _on_replan(self) -> None:
-        try:
-            self._submit(self._replan)
-        except Exception as exc:
-            self.get_logger().error(f'replanning failed: {exc!r}')
 
     def _replan(self) -> None:
         try:
