@@ -10,7 +10,11 @@ planned (``plan(..., duration=1)``), then executed in closed loop on the origina
 trailer equations (:func:`execute`, DOP853, rtol = atol = 1e-12). Reported per n: pairs
 planned, the error that made the others fail, the closed-loop final error
 distribution (max over coordinates), segment counts, the smallest chart margin and the
-planning CPU time. Writes ``<out>.md`` (table) and ``<out>.json`` (every pair).
+planning CPU time. A plan that misses the bound is executed once more as a reference,
+with rtol = atol = 1e-13 and steps of at most 1 ms: where that run reaches the goal, the
+miss is the integrator's (its error estimate underrates the closed loop's sensitivity near
+a chart boundary), not the plan's. Writes ``<out>.md`` (table) and ``<out>.json`` (every
+pair).
 """
 
 from __future__ import annotations
@@ -33,6 +37,10 @@ from trailer_planner_ros.core import TrailerPlannerError, execute, plan  # noqa:
 MAX_TRAILERS = 5
 #: Largest accepted closed-loop final error (issue 3).
 ERROR_BOUND = 1e-7
+
+#: Reference integration of the plans that miss ERROR_BOUND: tolerances and largest step (s).
+REFERENCE_TOLERANCE = 1e-13
+REFERENCE_MAX_STEP = 1e-3
 
 
 def pairs(count: int) -> list:
@@ -68,6 +76,15 @@ def run_pair(case: tuple, mode: str, time_limit: float) -> dict:
         record['final_error'] = float(np.max(np.abs(np.asarray(final) - np.asarray(goal))))
     except TrailerPlannerError as exc:
         record.update(final_error=float('inf'), execute_error=f'{type(exc).__name__}: {exc}')
+    if record['final_error'] > ERROR_BOUND:
+        try:
+            final = execute(result, rtol=REFERENCE_TOLERANCE, atol=REFERENCE_TOLERANCE,
+                            max_step=REFERENCE_MAX_STEP).final
+            record['reference_error'] = float(np.max(np.abs(np.asarray(final)
+                                                            - np.asarray(goal))))
+        except TrailerPlannerError as exc:
+            record.update(reference_error=float('inf'),
+                          reference_execute_error=f'{type(exc).__name__}: {exc}')
     return record
 
 
@@ -85,16 +102,18 @@ def table(records: list, mode: str, jobs: int, elapsed: float) -> str:
         f'python {platform.python_version()}; mode {mode}, T = 1 s, L = 1 m; '
         f'{len(records)} pairs in {elapsed:.0f} s on {jobs} processes',
         '',
-        '| n | pairs | planned | final error ≤ 1e-7 | final error (median, p95, max) '
-        '| segments (median, max) | min margin (min, median) | CPU s (median, p95, max) '
-        '| failures |',
-        '|---|---|---|---|---|---|---|---|---|',
+        '| n | pairs | planned | final error ≤ 1e-7 | of the others, ≤ 1e-7 in the reference '
+        'run | final error (median, p95, max) | segments (median, max) '
+        '| min margin (min, median) | CPU s (median, p95, max) | failures |',
+        '|---|---|---|---|---|---|---|---|---|---|',
     ]
     for n in range(1, MAX_TRAILERS + 1):
         rows = [r for r in records if r['n'] == n]
         done = [r for r in rows if r['planned']]
         errors = [r['final_error'] for r in done]
         good = sum(e <= ERROR_BOUND for e in errors)
+        missed = [r for r in done if r['final_error'] > ERROR_BOUND]
+        explained = sum(r.get('reference_error', np.inf) <= ERROR_BOUND for r in missed)
         segments = [r['segments'] for r in done]
         margins = [r['margin'] for r in done]
         failures: dict = {}
@@ -102,7 +121,8 @@ def table(records: list, mode: str, jobs: int, elapsed: float) -> str:
             if not r['planned']:
                 failures[r['error']] = failures.get(r['error'], 0) + 1
         lines.append(
-            f'| {n} | {len(rows)} | {len(done)} | {good} | {_quantiles(errors)} | '
+            f'| {n} | {len(rows)} | {len(done)} | {good} | {explained}/{len(missed)} | '
+            f'{_quantiles(errors)} | '
             + (f'{int(np.median(segments))}, {max(segments)}' if segments else '–') + ' | '
             + (f'{min(margins):.3g}, {np.median(margins):.3g}' if margins else '–') + ' | '
             + _quantiles([r['cpu_s'] for r in rows]) + ' | '
@@ -110,7 +130,10 @@ def table(records: list, mode: str, jobs: int, elapsed: float) -> str:
     total = sum(r['planned'] for r in records)
     good = sum(r['planned'] and r['final_error'] <= ERROR_BOUND for r in records)
     singular = [r for r in records if r['singular']]
-    lines += ['', f'All: {total}/{len(records)} planned, {good} with final error ≤ 1e-7; '
+    explained = sum(r['planned'] and r['final_error'] > ERROR_BOUND
+                    and r.get('reference_error', np.inf) <= ERROR_BOUND for r in records)
+    lines += ['', f'All: {total}/{len(records)} planned, {good} with final error ≤ 1e-7 '
+              f'(and {explained} more in the reference run); '
               f'pairs with a joint on the locus: {sum(r["planned"] for r in singular)}/'
               f'{len(singular)} planned.']
     return '\n'.join(lines) + '\n'

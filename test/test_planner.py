@@ -237,3 +237,32 @@ def test_accepted_plans_keep_the_acceptance_margin(n):
                 segment.configuration(np.array(segment.t_end))]))
             floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(ends)))
             assert segment.min_margin()[0] >= floor * (1 - 1e-9)
+
+
+# Pair 135 of bench/bench_random_pairs.py (one trailer): its start lies 0.035 from the
+# boundary of the first segment's chart, where the inverse feedback is ill-conditioned.
+NEAR_BOUNDARY_PAIR = ([-0.7218085714701388, -0.299083199388986, -0.17396979202271035,
+                       1.3620565869583954],
+                      [0.4377671615874692, -0.6252141731346192, 0.07098819895914277,
+                       -1.641134891356307])
+
+
+def test_bounded_step_reference_integration_of_a_near_boundary_plan():
+    start, goal = NEAR_BOUNDARY_PAIR
+    result = plan(start, goal, duration=1.0)
+    assert result.predicted_final_error <= 1e-9
+    # With a bounded step the closed loop on the true equations ends on the goal; the
+    # unbounded DOP853 run may end farther (its error estimate misses the loop's
+    # sensitivity), never closer than the reference by more than rounding.
+    reference = execute(result, rtol=1e-13, atol=1e-13, max_step=1e-3).final
+    default = execute(result).final
+    assert configuration_error(reference, np.asarray(goal)) <= 1e-9
+    assert configuration_error(default, np.asarray(goal)) >= \
+        configuration_error(reference, np.asarray(goal)) - 1e-12
+
+
+@pytest.mark.parametrize('max_step', [0.0, -1.0, float('nan'), 'x', True])
+def test_execute_refuses_bad_max_step(max_step):
+    result = plan(*FIGURE_1, mode='minimal', duration=1.0)
+    with pytest.raises(ConfigurationError, match='max_step must be a positive number'):
+        execute(result, max_step=max_step)

@@ -13,7 +13,8 @@ __all__ = ['execute']
 
 
 def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: float = 1e-12,
-            start: np.ndarray | None = None, samples_per_segment: int = 50) -> Trajectory:
+            start: np.ndarray | None = None, samples_per_segment: int = 50,
+            max_step: float = np.inf) -> Trajectory:
     """Integrate ζ' = τ1 v1 + τ2 v2 under the plan's commands, one segment at a time.
 
     Closed loop (paper §5, step iv): v = inverse feedback at the *integrated* state along
@@ -31,6 +32,11 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
         Initial state (default ``plan.start``).
     samples_per_segment : int
         Output samples per segment (2..:data:`.model.MAX_SAMPLES`).
+    max_step : float
+        Largest integrator step in s (> 0; default unbounded). DOP853's error estimate
+        can miss the error of the closed loop near a chart's boundary, where the
+        inverse feedback is ill-conditioned; a bounded step gives a reference
+        integration.
 
     Returns
     -------
@@ -42,14 +48,21 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
     ChartDomainError
         Closed loop: the state left the active segment's chart.
     ConfigurationError
-        Malformed arguments (``plan`` not a Plan, a bad ``start``, tolerances or sample
-        count); the integration failed, diverged or needed more than
+        Malformed arguments (``plan`` not a Plan, a bad ``start``, tolerances, sample
+        count or ``max_step``); the integration failed, diverged or needed more than
         :data:`.model.MAX_EVALUATIONS` evaluations on a segment.
     """
     if not isinstance(plan, Plan):
         raise ConfigurationError(f'plan must be a Plan, got {type(plan).__name__}')
     rtol, atol = check_tolerances(rtol, atol)
     samples = check_samples(samples_per_segment, 'samples_per_segment')
+    try:
+        step = float(max_step)
+    except (TypeError, ValueError):
+        step = float('nan')
+    if isinstance(max_step, (bool, np.bool_)) or not step > 0.0:
+        raise ConfigurationError(f'max_step must be a positive number of seconds, got '
+                                 f'{max_step!r}')
     z = validate_configuration(plan.start if start is None else start, plan.trailers,
                                name='start configuration').copy()
     length = plan.hitch_length
@@ -68,7 +81,7 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
                 v1, v2 = seg.commands(np.array(t))
                 return raw_velocity(q, float(v1), float(v2), length)
         t_eval = np.linspace(segment.t_start, segment.t_end, samples)
-        t, y = integrate(rhs, (segment.t_start, segment.t_end), z, t_eval, rtol, atol,
+        t, y = integrate(rhs, (segment.t_start, segment.t_end), z, t_eval, rtol, atol, step,
                          what=f'integration of segment at t = {segment.t_start:.3g} s')
         z = y[:, -1].copy()
         times.append(t[1:])

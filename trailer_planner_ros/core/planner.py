@@ -48,7 +48,7 @@ from .kumpera_ruiz import u2_coordinate
 from .pattern import Pattern, validate_configuration
 from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, kr_trajectory
-from .segment import Segment, unit_effort
+from .segment import Segment, unit_commands, unit_effort
 from .solver import solve_minimal
 
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
@@ -173,12 +173,11 @@ def max_hitch(zeta: np.ndarray, reference: np.ndarray) -> float:
 
 
 # -- step 3: one segment ---------------------------------------------------------------------
-def _trajectory_quality(chart: Chart, trajectory: KRTrajectory) -> tuple[float, float]:
-    """Return (unit effort, smallest margin on a grid) of a candidate trajectory."""
-    effort = unit_effort(chart, trajectory, tolerance=1e-4)
-    zeta = chart.psi(trajectory(np.linspace(0.0, 1.0, 129)))
-    margin = float(np.min(chart.margins(zeta)))
-    return effort, margin
+def _grid_quality(chart: Chart, trajectory: KRTrajectory) -> tuple[bool, float]:
+    """Return (commands finite, smallest margin) of a candidate on a 129-point grid."""
+    zeta, v1, v2 = unit_commands(chart, trajectory, np.linspace(0.0, 1.0, 129))
+    finite = bool(np.all(np.isfinite(v1)) and np.all(np.isfinite(v2)))
+    return finite, float(np.min(chart.margins(zeta)))
 
 
 def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
@@ -195,11 +194,11 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     for solution in solutions:
         trajectory = kr_trajectory(flags, p, solution.controls)
         try:
-            effort, margin = _trajectory_quality(chart, trajectory)
+            finite, margin = _grid_quality(chart, trajectory)
         except (ConfigurationError, np.linalg.LinAlgError):
             continue  # the path overflows somewhere: not a usable candidate
-        if np.isfinite(effort) and margin >= _MARGIN_FLOOR:
-            candidates.append((effort, trajectory, solution.method))
+        if finite and margin >= _MARGIN_FLOOR:
+            candidates.append((trajectory, solution.method))
     if mode == 'minimal':
         if minimal_error is not None:
             raise minimal_error
@@ -207,10 +206,17 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
             raise UnreachableError(
                 f'every minimal solution in chart {chart.pattern} grazes the chart boundary '
                 f'(margin < {_MARGIN_FLOOR:g})')
-        effort, trajectory, method = min(candidates, key=lambda item: item[0])
-        return trajectory, method
+        if len(candidates) == 1:
+            return candidates[0]
+        # Documented rule: the least effort (adaptive rule to 1e-4 relative) wins.
+        efforts = [unit_effort(chart, t, tolerance=1e-4) for t, _ in candidates]
+        ranked = [(e, k) for k, e in enumerate(efforts) if np.isfinite(e)]
+        if not ranked:
+            raise UnreachableError(f'every minimal solution in chart {chart.pattern} has '
+                                   'commands that overflow')
+        return candidates[min(ranked)[1]]
     try:
-        result = gentle_controls(chart, p, q, [t.controls for _, t, _ in candidates],
+        result = gentle_controls(chart, p, q, [t.controls for t, _ in candidates],
                                  hitch_length=hitch_length, deadline=deadline)
     except (ConfigurationError, np.linalg.LinAlgError) as exc:
         raise UnreachableError(f'gentle plan in chart {chart.pattern} failed numerically: '
