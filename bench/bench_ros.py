@@ -183,9 +183,11 @@ def jitter(node, executor, seconds: float) -> dict:
 
         node.create_subscription(TwistStamped, f'{ns}/cmd_vel', on_command, 100)
         configs: list = []
-        node.create_subscription(JointState, f'{ns}/configuration', configs.append, 10)
+        watch = node.create_subscription(JointState, f'{ns}/configuration', configs.append, 10)
         assert plan.wait_for_service(timeout_sec=30)
         assert spin_until(executor, lambda: bool(configs), 30)
+        # From here on this process only observes cmd_vel, as a consumer would.
+        node.destroy_subscription(watch)
         response = first_plan(executor, plan)
         assert response is not None and response.success, response
         start = len(received)

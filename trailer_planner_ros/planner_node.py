@@ -24,7 +24,8 @@ Threads. Every callback is short, so the node runs under a single-threaded execu
 (``~/plan``, ``goal``, replanning) runs on the node's own planning thread, one job at a
 time: ``~/plan`` is an ``async`` service callback that awaits its job, so the command
 timer, the configuration subscription, ``~/cancel`` and the wall-clock watchdog keep
-running while a plan is computed. The three callback groups still make the node safe
+running while a plan is computed. Status and markers go out right after a command, so
+that building them never delays the next one. The three callback groups still make the node safe
 under a multi-threaded executor. Every callback catches its exceptions: bad input is
 logged with its reason and the node keeps working.
 """
@@ -78,8 +79,12 @@ MAX_CORRECTIONS = 5
 MIN_REPLAN_PERIODS = 200
 #: Command history kept for prediction.
 HISTORY = 256
-#: Rate of the wall-clock watchdog in Hz; status and markers go out every 4th check.
+#: Rate of the wall-clock watchdog in Hz.
 WATCHDOG_RATE = 20.0
+#: Wall-clock period (s) of the status and marker messages. They go out right after a
+#: command (so that building them never delays the next one); the watchdog sends them
+#: when the command timer has not fired for twice this period (sim time paused).
+VISUAL_PERIOD = 0.2
 #: Distance (max-abs, m and rad) below which the goal counts as already reached.
 GOAL_REACHED = 1e-9
 #: Interpreter switch interval (s) set by :func:`main` (the node's own process).
@@ -168,7 +173,7 @@ class TrailerPlannerNode(Node):
         self._ids = itertools.count(1)
         self._last_plan: Any = None
         self._rejects: dict = {}
-        self._watchdog_count = 0
+        self._last_visuals = -math.inf
         self._warned_stamp = False
         self._config_rejected = ''
         self._done_replans = 0
@@ -426,6 +431,22 @@ class TrailerPlannerNode(Node):
                 self._fail(f'internal error in the control loop: {exc!r}')
             except Exception:
                 pass
+        self._publish_periodic(VISUAL_PERIOD)
+
+    def _publish_periodic(self, period: float) -> None:
+        """Publish status and markers when ``period`` s (wall) have passed since the last."""
+        try:
+            now = time.monotonic()
+            if now - self._last_visuals < period:
+                return
+            self._last_visuals = now
+            with self._lock:
+                meas = self._latest
+            self._publish_status()
+            if meas is not None:
+                self._publish_markers(meas.zeta)
+        except Exception as exc:
+            self.get_logger().error(f'publishing status and markers failed: {exc!r}')
 
     def _tick(self) -> None:
         period = self._period_ns
@@ -795,13 +816,9 @@ class TrailerPlannerNode(Node):
                 if meas is None or time.monotonic() - meas.received_wall > timeout:
                     self._fail(self._stale_reason(meas, self._now_ns())
                                or 'configuration is stale')
-            self._watchdog_count += 1
-            if self._watchdog_count % 4 == 0:
-                self._publish_status()
-                if meas is not None:
-                    self._publish_markers(meas.zeta)
         except Exception as exc:
             self.get_logger().error(f'watchdog failed: {exc!r}')
+        self._publish_periodic(2.0 * VISUAL_PERIOD)
 
     def _publish_markers(self, zeta: Optional[np.ndarray]) -> None:
         """Publish the bodies at ``zeta`` with the latest plan's path and goal markers.
