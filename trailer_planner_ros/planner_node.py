@@ -355,7 +355,7 @@ class TrailerPlannerNode(Node):
         self._publish_status()
 
     def _install(self, plan: Any, goal: np.ndarray, replans: int,
-                 corrections: int = 0) -> None:
+                 corrections: int = 0, visuals_now: bool = True) -> None:
         ex = _Execution(plan=plan, goal=np.array(goal, dtype=float), replans=replans,
                         corrections=corrections, ident=next(self._ids))
         with self._lock:
@@ -373,9 +373,12 @@ class TrailerPlannerNode(Node):
             if old is not None:
                 old.hold_event.set()
         self._visuals = (plan, np.array(goal, dtype=float), self._now_ns())
-        # Published by the planning thread once the current job (and its ~/plan
-        # answer) is done: building them takes milliseconds, off the control path.
-        self._submit(self._publish_visuals)
+        # Published by the planning thread once the current job is done: building them
+        # takes milliseconds (tens for long plans), off the control path. For ~/plan the
+        # service callback queues them once it has its answer (visuals_now False), so
+        # that they do not compete with sending it.
+        if visuals_now:
+            self._submit(self._publish_visuals)
         self._publish_status()
 
     def _publish_visuals(self) -> None:
@@ -621,7 +624,12 @@ class TrailerPlannerNode(Node):
         try:
             done = Future()
             self._submit(lambda: self._plan_request(response), done)
-            return await done
+            answer = await done
+            try:
+                self._submit(self._publish_visuals)  # the plan's messages, after the answer
+            except RuntimeError:
+                pass  # the node is being destroyed: no messages to publish
+            return answer
         except Exception as exc:  # never let an exception escape a callback
             self.get_logger().error(f'~/plan failed: {exc!r}')
             response.success = False
@@ -636,7 +644,7 @@ class TrailerPlannerNode(Node):
                 raise _PlanRefused('NoGoal', 'the goal parameter is not set: set it '
                                    '(x, y, theta_0..theta_n) or publish on goal')
             response.message = self._plan_and_execute(np.array(goal, dtype=float),
-                                                      '~/plan')
+                                                      '~/plan', answer_first=True)
             response.success = True
         except _PlanRefused as exc:
             response.success = False
@@ -742,10 +750,12 @@ class TrailerPlannerNode(Node):
                                    + (self._last_error or self._state))
             return np.array(ex.freeze)
 
-    def _plan_and_execute(self, goal: np.ndarray, origin: str) -> str:
+    def _plan_and_execute(self, goal: np.ndarray, origin: str,
+                          answer_first: bool = False) -> str:
         """Plan from the current configuration to ``goal`` and start executing.
 
-        Returns the ``~/plan`` response JSON; raises :class:`_PlanRefused`.
+        Returns the ``~/plan`` response JSON; raises :class:`_PlanRefused`. With
+        ``answer_first`` the plan's messages are left for the caller to queue.
         """
         start = self._stop_for_replan(f'new request from {origin}')
         preempted = start is not None
@@ -766,7 +776,7 @@ class TrailerPlannerNode(Node):
             named = isinstance(exc, (TrailerPlannerError, PlanningProcessError))
             kind = type(exc).__name__ if named else 'InvalidPlan'
             raise _PlanRefused(kind, str(exc)) from None
-        self._install(plan, goal, 0)
+        self._install(plan, goal, 0, visuals_now=not answer_first)
         self.get_logger().info(
             f'executing a {plan.duration:.3f} s plan ({len(plan.segments)} segments, '
             f'{len(plan.singular_crossings)} singular crossings) from {origin}'
