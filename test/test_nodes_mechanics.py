@@ -228,3 +228,23 @@ def test_control_services_answer_while_a_plan_is_computed(harness, monkeypatch):
     assert wait_until(pending.done, 10)
     assert pending.result().success, pending.result().message
     assert wait_until(lambda: node.state == 'done', 30)
+
+
+@pytest.mark.parametrize('sim_time', [False, True])
+def test_status_cadence_with_running_and_paused_command_timer(harness, sim_time):
+    """Status goes out at 5 Hz after command ticks, and at 2.5 Hz from the watchdog
+    when the command timer does not fire (sim time with no /clock publisher)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    ns = f'{harness.namespace}/cadence_{int(sim_time)}'
+    status = harness.record(DiagnosticArray, f'{ns}/status', 50)
+    harness.add(planner_node.TrailerPlannerNode(
+        namespace=ns, context=harness.context,
+        parameter_overrides=harness.overrides({'use_sim_time': sim_time})))
+    assert wait_until(lambda: len(status) >= 2, 10), 'no status'
+    first = len(status)
+    time.sleep(4.0)
+    rate = (len(status) - first) / 4.0
+    expected = 1.0 / (2.0 * planner_node.VISUAL_PERIOD) if sim_time \
+        else 1.0 / planner_node.VISUAL_PERIOD
+    assert expected * 0.6 <= rate <= expected * 1.2, rate
+    assert status[-1].status[0].message == 'idle'
