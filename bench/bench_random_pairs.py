@@ -91,15 +91,16 @@ def run_pair(case: tuple, mode: str, time_limit: float) -> dict:
 def _quantiles(values: list, qs: tuple = (0.5, 0.95, 1.0)) -> str:
     if not values:
         return '–'
-    return ', '.join(f'{v:.2g}' for v in np.quantile(values, qs))
+    # 'nearest' keeps an infinite error (an execution that failed) out of interpolation.
+    return ', '.join(f'{v:.2g}' for v in np.quantile(values, qs, method='nearest'))
 
 
-def table(records: list, mode: str, jobs: int, elapsed: float) -> str:
-    """Markdown summary of ``records``."""
+def table(records: list, mode: str, jobs: int, elapsed: float, header: str = '') -> str:
+    """Markdown summary of ``records`` (``header`` replaces the machine line)."""
     load = os.getloadavg()[0] if hasattr(os, 'getloadavg') else float('nan')
     lines = [
-        f'machine: {platform.machine()}, {os.cpu_count()} CPUs, load average {load:.1f}, '
-        f'python {platform.python_version()}; mode {mode}, T = 1 s, L = 1 m; '
+        header or f'machine: {platform.machine()}, {os.cpu_count()} CPUs, load average '
+        f'{load:.1f}, python {platform.python_version()}; mode {mode}, T = 1 s, L = 1 m; '
         f'{len(records)} pairs in {elapsed:.0f} s on {jobs} processes',
         '',
         '| n | pairs | planned | final error ≤ 1e-7 | of the others, ≤ 1e-7 in the reference '
@@ -148,7 +149,19 @@ def main() -> int:
     parser.add_argument('--time-limit', type=float, default=30.0)
     parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
                                                       'random_pairs'))
+    parser.add_argument('--rebuild', action='store_true',
+                        help='rewrite <out>.md from <out>.json (keeps its machine line)')
     args = parser.parse_args()
+    if args.rebuild:
+        with open(args.out + '.json', encoding='utf-8') as stream:
+            records = json.load(stream)
+        with open(args.out + '.md', encoding='utf-8') as stream:
+            header = stream.readline().rstrip('\n')
+        text = table(records, args.mode, args.jobs, 0.0, header)
+        print(text)
+        with open(args.out + '.md', 'w', encoding='utf-8') as stream:
+            stream.write(text)
+        return 0
     cases = pairs(args.pairs)
     started = time.monotonic()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
