@@ -232,8 +232,10 @@ def test_control_services_answer_while_a_plan_is_computed(harness, monkeypatch):
 
 @pytest.mark.parametrize('sim_time', [False, True])
 def test_status_cadence_with_running_and_paused_command_timer(harness, sim_time):
-    """Status goes out at 5 Hz after command ticks, and at 2.5 Hz from the watchdog
-    when the command timer does not fire (sim time with no /clock publisher)."""
+    """Status goes out at 5 Hz after ticks, at 2.5 Hz from the watchdog without them.
+
+    The command timer does not fire with sim time and no /clock publisher.
+    """
     from diagnostic_msgs.msg import DiagnosticArray
     ns = f'{harness.namespace}/cadence_{int(sim_time)}'
     status = harness.record(DiagnosticArray, f'{ns}/status', 50)

@@ -225,18 +225,25 @@ def test_accepted_plans_keep_the_acceptance_margin(n):
     """Seeded random pairs: every plan keeps min(ACCEPT_MARGIN, half its end margins)."""
     from trailer_planner_ros.core.planner import ACCEPT_MARGIN
     rng = np.random.default_rng(40 + n)
+    planned = 0
     for _ in range(3):
         start = np.concatenate([rng.uniform(-1, 1, 2), [rng.uniform(-1, 1)]])
         start = np.concatenate([start, start[2] + np.cumsum(rng.uniform(-1.2, 1.2, n))])
         goal = np.concatenate([rng.uniform(-1, 1, 2), [rng.uniform(-1, 1)]])
         goal = np.concatenate([goal, goal[2] + np.cumsum(rng.uniform(-1.2, 1.2, n))])
-        result = plan(start, goal, mode='minimal', duration=1.0)
+        try:
+            result = plan(start, goal, mode='minimal', duration=1.0)
+        except UnreachableError as exc:  # refused for its closed loop, not its margin
+            assert 'amplifies a perturbation' in str(exc)
+            continue
+        planned += 1
         for segment in result.segments:
             ends = segment.chart.margins(np.stack([
                 segment.configuration(np.array(segment.t_start)),
                 segment.configuration(np.array(segment.t_end))]))
             floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(ends)))
             assert segment.min_margin()[0] >= floor * (1 - 1e-9)
+    assert planned >= 1
 
 
 # Pair 135 of bench/bench_random_pairs.py (one trailer): its start lies 0.035 from the
@@ -247,9 +254,17 @@ NEAR_BOUNDARY_PAIR = ([-0.7218085714701388, -0.299083199388986, -0.1739697920227
                        -1.641134891356307])
 
 
-def test_bounded_step_reference_integration_of_a_near_boundary_plan():
+def test_near_boundary_plan_is_refused_for_its_closed_loop_gain():
+    with pytest.raises(UnreachableError, match=r'amplifies a perturbation by 2\.\d+e\+05'):
+        plan(*NEAR_BOUNDARY_PAIR, duration=1.0)
+
+
+def test_bounded_step_reference_integration_of_a_near_boundary_plan(monkeypatch):
+    from trailer_planner_ros.core import planner as planner_module
+    monkeypatch.setattr(planner_module, 'MAX_CLOSED_LOOP_GAIN', 1e6)
     start, goal = NEAR_BOUNDARY_PAIR
     result = plan(start, goal, duration=1.0)
+    assert 1e5 < result.closed_loop_gain <= 1e6
     assert result.predicted_final_error <= 1e-9
     # With a bounded step the closed loop on the true equations ends on the goal; the
     # unbounded DOP853 run may end farther (its error estimate misses the loop's

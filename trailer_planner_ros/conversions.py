@@ -395,6 +395,9 @@ def plan_summary(plan: Any, preempted: bool = False) -> dict:
         'planning_time_s': float(plan.planning_time),
         'preempted': bool(preempted),
     }
+    gain = float(getattr(plan, 'closed_loop_gain', float('nan')))
+    if math.isfinite(gain):
+        doc['closed_loop_gain'] = gain
     schemas.validate(doc, 'plan_response.schema.json')
     return doc
 

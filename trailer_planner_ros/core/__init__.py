@@ -10,8 +10,9 @@ from .errors import (ChartDomainError, ConfigurationError, PatternError, Plannin
 from .model import Trajectory, simulate, simulate_commands, vector_fields, velocity
 from .pattern import Pattern, SINGULAR_TOLERANCE, validate_configuration
 from .plan import Crossing, Plan, Samples
-from .planner import GOAL_TOLERANCE, MODES, plan, select_chart
+from .planner import GOAL_TOLERANCE, MAX_CLOSED_LOOP_GAIN, MODES, plan, select_chart
 from .segment import Segment
+from .sensitivity import closed_loop_gain, segment_sensitivity
 
 __all__ = [
     'Chart', 'ChartFunctions', 'JointMargin', 'chart_functions', 'universal_configuration',
@@ -19,5 +20,6 @@ __all__ = [
     'TrailerPlannerError', 'UnreachableError',
     'execute', 'Trajectory', 'simulate', 'simulate_commands', 'vector_fields', 'velocity',
     'Pattern', 'SINGULAR_TOLERANCE', 'validate_configuration',
-    'Crossing', 'Plan', 'Samples', 'GOAL_TOLERANCE', 'MODES', 'plan', 'select_chart', 'Segment',
+    'Crossing', 'Plan', 'Samples', 'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN', 'MODES', 'plan',
+    'select_chart', 'Segment', 'closed_loop_gain', 'segment_sensitivity',
 ]

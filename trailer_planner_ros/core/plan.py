@@ -82,6 +82,10 @@ class Plan:
         hitches in [−π, π); π would be a fold).
     reason : str
         How the plan was composed (number of segments and why).
+    closed_loop_gain : float
+        Largest factor by which a perturbation of the configuration grows by the goal
+        under the closed loop (:func:`.sensitivity.closed_loop_gain`; unit model);
+        NaN when not computed.
     """
 
     trailers: int
@@ -97,6 +101,7 @@ class Plan:
     planning_time: float
     max_hitch_angle: float
     reason: str
+    closed_loop_gain: float = math.nan
 
     @property
     def duration(self) -> float:

@@ -28,8 +28,11 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    in proportion to their need), or the smallest that keeps |v1| ≤ max_yaw_rate and
    |v2| ≤ max_speed.
 7. **Verification.** The planned end configuration must match the goal to 1e-9 (m,
-   rad) or :class:`.errors.PlanningError` is raised: a plan that misses its goal is never
-   returned.
+   rad) or :class:`.errors.PlanningError` is raised, and the plan's closed-loop gain
+   (:mod:`.sensitivity`) must not exceed :data:`MAX_CLOSED_LOOP_GAIN` — every segment
+   is held to it during the search, so that via points and chains are tried instead —
+   or :class:`.errors.UnreachableError` is raised: a plan that misses its goal, open or
+   closed loop, is never returned.
 """
 
 from __future__ import annotations
@@ -49,10 +52,11 @@ from .pattern import Pattern, validate_configuration
 from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, kr_trajectory
 from .segment import Segment, unit_commands, unit_effort
+from .sensitivity import closed_loop_gain
 from .solver import solve_minimal
 
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
-           'GOAL_TOLERANCE']
+           'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN']
 
 #: Planning modes.
 MODES = ('gentle', 'minimal')
@@ -67,6 +71,13 @@ _MARGIN_FLOOR = 1e-6
 #: benchmark, plans below 1e-3 missed it by more than 1e-7 in 86 of 105 cases). A path
 #: whose own end points lie closer to the boundary is held to half their margin.
 ACCEPT_MARGIN = 1e-3
+
+#: Largest accepted closed-loop gain: a perturbation of 1e-12 (the tolerance of the
+#: closed-loop checks of issue 3) may grow to at most 1e-7 (their bound) by the goal.
+#: On the 500-pair benchmark each of the 23 plans whose closed loop (DOP853, rtol = atol
+#: = 1e-12) missed 1e-7 had a gain of at least 2.2e5; of 30 sampled plans that reached
+#: the goal, the largest gain was 1.8e5.
+MAX_CLOSED_LOOP_GAIN = 1e5
 
 
 class _Piece:
@@ -273,6 +284,7 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
         if not allow_fold:
             _check_no_fold(chart, [trajectory], za)
         _check_margin(chart, [trajectory], floor)
+        _check_gain(chart, [trajectory])
         return [_Piece(chart, trajectory, 'single segment', method)]
     except UnreachableError as exc:
         why = str(exc)
@@ -286,6 +298,7 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
             if not allow_fold:
                 _check_no_fold(chart, [first, second], za)
             _check_margin(chart, [first, second], floor)
+            _check_gain(chart, [first, second])
         except UnreachableError:
             continue
         reason = f'via point in chart {chart.pattern} because one segment fails: {why}'
@@ -306,6 +319,19 @@ def _check_margin(chart: Chart, trajectories: list[KRTrajectory], floor: float) 
             raise UnreachableError(f'the path in chart {chart.pattern} comes within margin '
                                    f'{margin:.3g} of the chart boundary (at least {floor:.3g} '
                                    'is needed for a well-conditioned closed loop)')
+
+
+def _check_gain(chart: Chart, trajectories: list[KRTrajectory]) -> None:
+    """Raise UnreachableError when the closed loop of these segments is ill-conditioned."""
+    gain = closed_loop_gain([(chart, t) for t in trajectories])
+    if not gain <= MAX_CLOSED_LOOP_GAIN:
+        raise UnreachableError(_gain_reason(gain, f'in chart {chart.pattern}'))
+
+
+def _gain_reason(gain: float, where: str) -> str:
+    return (f'the closed loop of the path {where} amplifies a perturbation by {gain:.3g} '
+            f'(at most {MAX_CLOSED_LOOP_GAIN:g} is accepted: a rounding error of 1e-12 '
+            f'would miss the goal by more than {1e-12 * MAX_CLOSED_LOOP_GAIN:g})')
 
 
 def _check_no_fold(chart: Chart, trajectories: list[KRTrajectory], za: np.ndarray) -> None:
@@ -430,7 +456,8 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         zero or negative duration, neither duration nor both limits).
     UnreachableError
         No plan within the limits; the message says why (e.g. the duration is too
-        short for the limits, no chain of charts found).
+        short for the limits, no chain of charts found, the only plans found have a
+        closed loop that amplifies perturbations more than :data:`MAX_CLOSED_LOOP_GAIN`).
     PlanningError
         A numerical failure (the plan would miss the goal).
     """
@@ -523,6 +550,10 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     if not (angle_error <= GOAL_TOLERANCE and position_error <= position_tolerance):
         raise PlanningError(f'planned end configuration misses the goal by {error:.3g} '
                             f'(tolerance {GOAL_TOLERANCE:g}); refusing the plan')
+    gain = closed_loop_gain([(seg.chart, seg.trajectory) for seg in segments])
+    if not gain <= MAX_CLOSED_LOOP_GAIN:
+        raise UnreachableError(_gain_reason(gain, f'of the {len(segments)}-segment plan '
+                                                  f'found ({reason})'))
     crossings = tuple(Crossing(j, ts) for seg in segments for j, ts in seg.singular_crossings())
     margin = min(seg.min_margin()[0] for seg in segments)
     effort = sum(seg.effort() for seg in segments)
@@ -530,7 +561,7 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
                            for seg in segments])
     hitch = max_hitch(path, zs)
     return Plan(n, mode, length, zs.copy(), zg.copy(), tuple(segments), crossings, effort,
-                margin, error, time.perf_counter() - started, hitch, reason)
+                margin, error, time.perf_counter() - started, hitch, reason, gain)
 
 
 # Keep PatternError importable from here for callers that catch planner errors by name.
