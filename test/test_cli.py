@@ -117,6 +117,7 @@ def test_figure1_json_has_the_required_keys(figure1_json: dict) -> None:
     assert doc['duration'] == pytest.approx(1.0, abs=1e-12)
     assert doc['effort'] > 0 and math.isfinite(doc['effort'])
     assert doc['min_chart_margin'] > 0
+    assert 1.0 <= doc['closed_loop_gain'] <= 1e5
     assert 0 < doc['planning_time_s'] < 60
     assert doc['segments'] and all({'pattern', 't_start', 't_end'} <= set(s)
                                    for s in doc['segments'])
@@ -228,6 +229,7 @@ def test_human_summary_contains_the_numbers(capsys: pytest.CaptureFixture,
     assert f'{plan.duration:.6g} s' in out
     assert f'effort              {plan.effort:.6g}' in out
     assert f'min chart margin    {plan.min_chart_margin:.6g}' in out
+    assert f'closed-loop gain    {plan.closed_loop_gain:.3g}' in out
     assert f'{plan.predicted_final_error:.3g}' in out
     assert f'singular crossings  {len(plan.singular_crossings)}' in out
     for crossing in plan.singular_crossings:

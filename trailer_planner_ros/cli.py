@@ -405,6 +405,7 @@ def summary_text(result: Plan, planning_time: float, closed_loop: dict | None = 
               f'effort              {result.effort:.6g}',
               f'singular crossings  {len(result.singular_crossings)}: {crossings}',
               f'min chart margin    {result.min_chart_margin:.6g}',
+              f'closed-loop gain    {result.closed_loop_gain:.3g}',
               f'final error         {result.predicted_final_error:.3g} (planned)',
               f'peak commands       |v1| {peak_v1:.6g} rad/s, |v2| {peak_v2:.6g} m/s',
               f'planning time       {planning_time:.3f} s']

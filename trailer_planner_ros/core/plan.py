@@ -255,5 +255,7 @@ class Plan:
             'predicted_final_error': float(self.predicted_final_error),
             'planning_time_s': float(self.planning_time),
             'max_hitch_angle': float(self.max_hitch_angle),
+            'closed_loop_gain': (float(self.closed_loop_gain)
+                                 if math.isfinite(self.closed_loop_gain) else None),
             'reason': self.reason,
         }
