@@ -288,13 +288,10 @@ def plan_path_xy(plan: Any) -> np.ndarray:
 
 def markers_for(zeta: Optional[ArrayLike], hitch_length: float, frame_id: str,
                 stamp_ns: int, plan: Any = None,
-                goal: Optional[ArrayLike] = None,
-                path_xy: Optional[ArrayLike] = None) -> MarkerArray:
+                goal: Optional[ArrayLike] = None) -> MarkerArray:
     """Build RViz markers: bodies and hitches at ``zeta``, the plan's path, the goal.
 
     Any of ``zeta``, ``plan`` and ``goal`` may be ``None``; their markers are left out.
-    ``path_xy`` (shape (k, 2), from :func:`plan_path_xy`) is the plan's path sampled
-    beforehand, so that a caller publishing markers often samples each plan once.
     """
     header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
     array = MarkerArray()
@@ -314,7 +311,7 @@ def markers_for(zeta: Optional[ArrayLike], hitch_length: float, frame_id: str,
             hitches.points.append(Point(x=float(b[0]), y=float(b[1]), z=0.1 * hitch_length))
         items.append(hitches)
     if plan is not None:
-        xy = plan_path_xy(plan) if path_xy is None else np.asarray(path_xy, dtype=float)
+        xy = plan_path_xy(plan)
         path = Marker(header=header, ns='path', id=0, type=Marker.LINE_STRIP,
                       action=Marker.ADD)
         path.scale.x = 0.03 * hitch_length

@@ -25,9 +25,9 @@ Threads. Every callback is short, so the node runs under a single-threaded execu
 time: ``~/plan`` is an ``async`` service callback that awaits its job, so the command
 timer, the configuration subscription, ``~/cancel`` and the wall-clock watchdog keep
 running while a plan is computed. Status and markers go out right after a command, so
-that building them never delays the next one. The three callback groups still make the node safe
-under a multi-threaded executor. Every callback catches its exceptions: bad input is
-logged with its reason and the node keeps working.
+that building them never delays the next one. The three callback groups still make the
+node safe under a multi-threaded executor. Every callback catches its exceptions: bad
+input is logged with its reason and the node keeps working.
 """
 
 from __future__ import annotations
@@ -171,7 +171,6 @@ class TrailerPlannerNode(Node):
         self._tracking_error = 0.0
         self._final_error: Optional[float] = None
         self._ids = itertools.count(1)
-        self._last_plan: Any = None
         self._rejects: dict = {}
         self._last_visuals = -math.inf
         self._warned_stamp = False
@@ -196,7 +195,7 @@ class TrailerPlannerNode(Node):
         self.create_service(Trigger, '~/cancel', self._on_cancel,
                             callback_group=self._control)
         self._visuals: Any = None
-        self._static_markers: tuple = (None, None, [])  # (plan, goal, their markers)
+        self._static_markers: list = []  # the latest plan's path and goal markers
         # Planning thread: jobs run one at a time, off the executor's thread; a job
         # that answers ~/plan wakes the executor through this guard condition.
         self._workers: Optional[PlanningProcess] = (
@@ -369,7 +368,6 @@ class TrailerPlannerNode(Node):
             self._phase = 'tracking'
             self._final_error = None
             self._zero_ticks = 0
-            self._last_plan = plan
             if old is not None:
                 old.hold_event.set()
         self._visuals = (plan, np.array(goal, dtype=float), self._now_ns())
@@ -389,9 +387,8 @@ class TrailerPlannerNode(Node):
                 return
             plan, goal, stamp = pending
             frame = str(self._values['frame_id'])
-            static = conversions.markers_for(None, float(self._values['hitch_length']),
-                                             frame, stamp, plan, goal).markers
-            self._static_markers = (plan, goal, static)
+            self._static_markers = list(conversions.markers_for(
+                None, float(self._values['hitch_length']), frame, stamp, plan, goal).markers)
             meas = self._latest
             self._publish_markers(None if meas is None else meas.zeta)
             # Long plans take tens of ms to convert: a planning request that arrives
@@ -838,7 +835,7 @@ class TrailerPlannerNode(Node):
         """
         array = conversions.markers_for(zeta, float(self._values['hitch_length']),
                                         str(self._values['frame_id']), self._now_ns())
-        array.markers = list(array.markers) + list(self._static_markers[2])
+        array.markers = list(array.markers) + self._static_markers
         self._markers_pub.publish(array)
 
     def status_values(self) -> dict:

@@ -52,7 +52,7 @@ from .pattern import Pattern, validate_configuration
 from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, kr_trajectory
 from .segment import Segment, unit_commands, unit_effort
-from .sensitivity import closed_loop_gain
+from .sensitivity import chain_gain, segment_sensitivity
 from .solver import solve_minimal
 
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
@@ -81,14 +81,15 @@ MAX_CLOSED_LOOP_GAIN = 1e5
 
 
 class _Piece:
-    """A unit-model segment before time scaling."""
+    """A unit-model segment before time scaling, with its perturbation maps."""
 
     def __init__(self, chart: Chart, trajectory: KRTrajectory, reason: str,
-                 method: str) -> None:
+                 method: str, maps: np.ndarray) -> None:
         self.chart = chart
         self.trajectory = trajectory
         self.reason = reason
         self.method = method
+        self.maps = maps  # segment_sensitivity(chart, trajectory), for the plan's gain
 
 
 def _positive(value: float | None, name: str, unit: str, required: bool = False
@@ -284,8 +285,8 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
         if not allow_fold:
             _check_no_fold(chart, [trajectory], za)
         _check_margin(chart, [trajectory], floor)
-        _check_gain(chart, [trajectory])
-        return [_Piece(chart, trajectory, 'single segment', method)]
+        (maps,) = _check_gain(chart, [trajectory])
+        return [_Piece(chart, trajectory, 'single segment', method, maps)]
     except UnreachableError as exc:
         why = str(exc)
     flags = chart.pattern.singular
@@ -298,11 +299,12 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
             if not allow_fold:
                 _check_no_fold(chart, [first, second], za)
             _check_margin(chart, [first, second], floor)
-            _check_gain(chart, [first, second])
+            maps1, maps2 = _check_gain(chart, [first, second])
         except UnreachableError:
             continue
         reason = f'via point in chart {chart.pattern} because one segment fails: {why}'
-        return [_Piece(chart, first, reason, m1), _Piece(chart, second, reason, m2)]
+        return [_Piece(chart, first, reason, m1, maps1),
+                _Piece(chart, second, reason, m2, maps2)]
     raise UnreachableError(f'no single segment or via point reaches the goal in chart '
                            f'{chart.pattern}: {why}')
 
@@ -321,11 +323,16 @@ def _check_margin(chart: Chart, trajectories: list[KRTrajectory], floor: float) 
                                    'is needed for a well-conditioned closed loop)')
 
 
-def _check_gain(chart: Chart, trajectories: list[KRTrajectory]) -> None:
-    """Raise UnreachableError when the closed loop of these segments is ill-conditioned."""
-    gain = closed_loop_gain([(chart, t) for t in trajectories])
+def _check_gain(chart: Chart, trajectories: list[KRTrajectory]) -> list[np.ndarray]:
+    """Raise UnreachableError when the closed loop of these segments is ill-conditioned.
+
+    Returns each segment's perturbation maps (:func:`.sensitivity.segment_sensitivity`).
+    """
+    maps = [segment_sensitivity(chart, t)[1] for t in trajectories]
+    gain = chain_gain(maps)
     if not gain <= MAX_CLOSED_LOOP_GAIN:
         raise UnreachableError(_gain_reason(gain, f'in chart {chart.pattern}'))
+    return maps
 
 
 def _gain_reason(gain: float, where: str) -> str:
@@ -550,7 +557,9 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     if not (angle_error <= GOAL_TOLERANCE and position_error <= position_tolerance):
         raise PlanningError(f'planned end configuration misses the goal by {error:.3g} '
                             f'(tolerance {GOAL_TOLERANCE:g}); refusing the plan')
-    gain = closed_loop_gain([(seg.chart, seg.trajectory) for seg in segments])
+    # Every segment's maps were computed when it passed its own check; a chain's may
+    # still multiply beyond the bound.
+    gain = chain_gain([piece.maps for piece in pieces])
     if not gain <= MAX_CLOSED_LOOP_GAIN:
         raise UnreachableError(_gain_reason(gain, f'of the {len(segments)}-segment plan '
                                                   f'found ({reason})'))

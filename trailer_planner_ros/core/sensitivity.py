@@ -31,7 +31,7 @@ from .chart import Chart
 from .kumpera_ruiz import kappa2_factors
 from .quadrature import KRTrajectory
 
-__all__ = ['segment_sensitivity', 'closed_loop_gain']
+__all__ = ['segment_sensitivity', 'chain_gain', 'closed_loop_gain']
 
 #: Samples of s ∈ [0, 1] for the quadratures and the maximum.
 SAMPLES = 1025
@@ -120,10 +120,27 @@ def closed_loop_gain(segments: list[tuple[Chart, KRTrajectory]],
         error: a perturbation at the goal itself is not amplified); inf when a map is
         not finite.
     """
+    return chain_gain([segment_sensitivity(chart, trajectory, samples)[1]
+                       for chart, trajectory in segments])
+
+
+def chain_gain(segment_maps: list[np.ndarray]) -> float:
+    """Return the closed-loop gain of a chain from its segments' maps, in order.
+
+    Parameters
+    ----------
+    segment_maps : list of numpy.ndarray, each shape (K, N, N)
+        :func:`segment_sensitivity` of every segment (so that a caller who has them
+        does not compute them again).
+
+    Returns
+    -------
+    float
+        As :func:`closed_loop_gain`.
+    """
     gain = 0.0
     tail = None  # the map from the end of the current segment to the goal
-    for chart, trajectory in reversed(segments):
-        _, maps = segment_sensitivity(chart, trajectory, samples)
+    for maps in reversed(segment_maps):
         with np.errstate(all='ignore'):
             total = maps if tail is None else tail @ maps
         if not np.all(np.isfinite(total)):
