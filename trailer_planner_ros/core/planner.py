@@ -81,15 +81,17 @@ MAX_CLOSED_LOOP_GAIN = 1e5
 
 
 class _Piece:
-    """A unit-model segment before time scaling, with its perturbation maps."""
+    """A unit-model segment before time scaling, with what its checks measured."""
 
     def __init__(self, chart: Chart, trajectory: KRTrajectory, reason: str,
-                 method: str, maps: np.ndarray) -> None:
+                 method: str, maps: np.ndarray, margin: float) -> None:
         self.chart = chart
         self.trajectory = trajectory
         self.reason = reason
         self.method = method
         self.maps = maps  # segment_sensitivity(chart, trajectory), for the plan's gain
+        self.margin = margin  # Segment.min_margin()[0] (it does not depend on time scaling)
+        self.unit_effort = math.nan  # unit_effort(...), when it was needed for a ranking
 
 
 def _positive(value: float | None, name: str, unit: str, required: bool = False
@@ -193,8 +195,14 @@ def _grid_quality(chart: Chart, trajectory: KRTrajectory) -> tuple[bool, float]:
 
 
 def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
-                    hitch_length: float, deadline: float) -> tuple[KRTrajectory, str]:
-    """Find the controls of one segment from p to q in ``chart`` (or raise Unreachable)."""
+                    hitch_length: float, deadline: float) -> list[tuple[KRTrajectory, str]]:
+    """List the candidate controls of one segment from p to q in ``chart``.
+
+    Minimal mode: every minimal solution whose commands are finite and whose path keeps
+    :data:`_MARGIN_FLOOR` on a grid (the caller checks them further and ranks the
+    survivors). Gentle mode: the one least-effort exact plan. Raises UnreachableError
+    when there is none.
+    """
     flags = chart.pattern.singular
     try:
         solutions = solve_minimal(flags, p, q, time_limit=max(1e-3, min(
@@ -218,15 +226,7 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
             raise UnreachableError(
                 f'every minimal solution in chart {chart.pattern} grazes the chart boundary '
                 f'(margin < {_MARGIN_FLOOR:g})')
-        if len(candidates) == 1:
-            return candidates[0]
-        # Documented rule: the least effort (adaptive rule to 1e-4 relative) wins.
-        efforts = [unit_effort(chart, t, tolerance=1e-4) for t, _ in candidates]
-        ranked = [(e, k) for k, e in enumerate(efforts) if np.isfinite(e)]
-        if not ranked:
-            raise UnreachableError(f'every minimal solution in chart {chart.pattern} has '
-                                   'commands that overflow')
-        return candidates[min(ranked)[1]]
+        return candidates
     try:
         result = gentle_controls(chart, p, q, [t.controls for t, _ in candidates],
                                  hitch_length=hitch_length, deadline=deadline)
@@ -236,7 +236,45 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     if result is None:
         reason = str(minimal_error) if minimal_error else 'no exact seed converged'
         raise UnreachableError(f'gentle plan in chart {chart.pattern} failed: {reason}')
-    return kr_trajectory(flags, p, result.controls), 'gentle'
+    return [(kr_trajectory(flags, p, result.controls), 'gentle')]
+
+
+def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
+                      hitch_length: float, deadline: float, za: np.ndarray, floor: float,
+                      allow_fold: bool) -> _Piece:
+    """Return the best candidate segment from p to q that passes every check.
+
+    The checks run cheapest first on every candidate: no fold (unless allowed), the
+    refined margin ≥ ``floor``, the closed-loop gain ≤ :data:`MAX_CLOSED_LOOP_GAIN`.
+    When a quadratic's two roots (or several Newton seeds) both pass, the documented
+    rule keeps the one of least effort (adaptive rule to 1e-8 relative, kept for the
+    plan's summary; a grid estimate is no use here: on 125 such pairs it was off by up
+    to 100 times and ranked 59 of them wrongly). Raises UnreachableError with the first
+    candidate's reason when none passes.
+    """
+    reasons: list[str] = []
+    passed: list[_Piece] = []
+    for trajectory, method in _single_segment(chart, p, q, mode, hitch_length, deadline):
+        try:
+            if not allow_fold:
+                _check_no_fold(chart, [trajectory], za)
+            margin = _check_margin(chart, [trajectory], floor)[0][0]
+            (maps,) = _check_gain(chart, [trajectory])
+        except UnreachableError as exc:
+            reasons.append(str(exc))
+            continue
+        passed.append(_Piece(chart, trajectory, '', method, maps, margin))
+    if not passed:
+        raise UnreachableError(reasons[0])
+    if len(passed) == 1:
+        return passed[0]
+    for piece in passed:
+        piece.unit_effort = unit_effort(chart, piece.trajectory, hitch_length)
+    finite = [piece for piece in passed if np.isfinite(piece.unit_effort)]
+    if not finite:
+        raise UnreachableError(f'every minimal solution in chart {chart.pattern} has '
+                               'commands that overflow')
+    return min(finite, key=lambda piece: piece.unit_effort)
 
 
 def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
@@ -281,12 +319,10 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
     p, q = chart.phi(za), chart.phi(zb)
     floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(chart.margins(np.stack([za, zb])))))
     try:
-        trajectory, method = _single_segment(chart, p, q, mode, hitch_length, deadline)
-        if not allow_fold:
-            _check_no_fold(chart, [trajectory], za)
-        _check_margin(chart, [trajectory], floor)
-        (maps,) = _check_gain(chart, [trajectory])
-        return [_Piece(chart, trajectory, 'single segment', method, maps)]
+        piece = _accepted_segment(chart, p, q, mode, hitch_length, deadline, za, floor,
+                                  allow_fold)
+        piece.reason = 'single segment'
+        return [piece]
     except UnreachableError as exc:
         why = str(exc)
     flags = chart.pattern.singular
@@ -294,33 +330,38 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
         if time.perf_counter() > deadline:
             break
         try:
-            first, m1 = _single_segment(chart, p, w, mode, hitch_length, deadline)
-            second, m2 = _single_segment(chart, w, q, mode, hitch_length, deadline)
-            if not allow_fold:
-                _check_no_fold(chart, [first, second], za)
-            _check_margin(chart, [first, second], floor)
-            maps1, maps2 = _check_gain(chart, [first, second])
+            first = _accepted_segment(chart, p, w, mode, hitch_length, deadline, za, floor,
+                                      allow_fold)
+            second = _accepted_segment(chart, w, q, mode, hitch_length, deadline, za, floor,
+                                       allow_fold)
         except UnreachableError:
             continue
-        reason = f'via point in chart {chart.pattern} because one segment fails: {why}'
-        return [_Piece(chart, first, reason, m1, maps1),
-                _Piece(chart, second, reason, m2, maps2)]
+        gain = chain_gain([first.maps, second.maps])
+        if not gain <= MAX_CLOSED_LOOP_GAIN:
+            continue
+        first.reason = second.reason = (f'via point in chart {chart.pattern} because one '
+                                        f'segment fails: {why}')
+        return [first, second]
     raise UnreachableError(f'no single segment or via point reaches the goal in chart '
                            f'{chart.pattern}: {why}')
 
 
-def _check_margin(chart: Chart, trajectories: list[KRTrajectory], floor: float) -> None:
+def _check_margin(chart: Chart, trajectories: list[KRTrajectory], floor: float
+                  ) -> list[tuple[float, float, int]]:
     """Raise UnreachableError when a path comes closer than ``floor`` to the chart boundary.
 
     The margin is checked on a grid and refined around its minimum
-    (:meth:`Segment.min_margin`).
+    (:meth:`Segment.min_margin`). Returns each path's (margin, s, joint).
     """
+    found = []
     for trajectory in trajectories:
-        margin = Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin()[0]
+        found.append(Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin())
+        margin = found[-1][0]
         if not margin >= floor:
             raise UnreachableError(f'the path in chart {chart.pattern} comes within margin '
                                    f'{margin:.3g} of the chart boundary (at least {floor:.3g} '
                                    'is needed for a well-conditioned closed loop)')
+    return found
 
 
 def _check_gain(chart: Chart, trajectories: list[KRTrajectory]) -> list[np.ndarray]:
@@ -564,8 +605,9 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         raise UnreachableError(_gain_reason(gain, f'of the {len(segments)}-segment plan '
                                                   f'found ({reason})'))
     crossings = tuple(Crossing(j, ts) for seg in segments for j, ts in seg.singular_crossings())
-    margin = min(seg.min_margin()[0] for seg in segments)
-    effort = sum(seg.effort() for seg in segments)
+    margin = min(piece.margin for piece in pieces)
+    effort = sum((piece.unit_effort if math.isfinite(piece.unit_effort) else seg.unit_effort())
+                 / seg.duration for piece, seg in zip(pieces, segments))
     path = np.concatenate([seg.configuration(np.linspace(seg.t_start, seg.t_end, 129))
                            for seg in segments])
     hitch = max_hitch(path, zs)

@@ -10,6 +10,7 @@ length L scales positions and the speed by L (see :mod:`.model`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -21,6 +22,15 @@ from .errors import ConfigurationError
 from .quadrature import KRTrajectory
 
 __all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_effort']
+
+
+@functools.lru_cache(maxsize=32)
+def _legendre_rule(count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Legendre nodes and weights on [−1, 1] (cached; the arrays are read-only)."""
+    nodes, weights = legendre.leggauss(count)
+    nodes.flags.writeable = False
+    weights.flags.writeable = False
+    return nodes, weights
 
 
 def gauss_nodes(count: int, panels: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -37,7 +47,7 @@ def gauss_nodes(count: int, panels: int = 1) -> tuple[np.ndarray, np.ndarray]:
     -------
     nodes, weights : numpy.ndarray, shape (count * panels,)
     """
-    nodes, weights = legendre.leggauss(count)
+    nodes, weights = _legendre_rule(count)
     left = np.arange(panels) / panels
     s = (left[:, None] + 0.5 * (nodes[None, :] + 1.0) / panels).reshape(-1)
     w = np.tile(0.5 * weights / panels, panels)
@@ -45,13 +55,15 @@ def gauss_nodes(count: int, panels: int = 1) -> tuple[np.ndarray, np.ndarray]:
 
 
 def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: int = 6,
-                  max_rounds: int = 14, max_panels: int = 4096
+                  max_rounds: int = 14, max_panels: int = 4096, split: int = 4
                   ) -> tuple[float, np.ndarray, np.ndarray]:
     """Adaptive composite Gauss–Legendre integration of a vectorized integrand on [0, 1].
 
     Each round evaluates every open panel with ``nodes`` and ``2 * nodes`` points and
     splits the panels whose two estimates differ by more than ``tolerance`` times the
-    running total; the loop is bounded by ``max_rounds`` and ``max_panels``.
+    running total into ``split`` equal parts (four: the sharp peaks of violent plans
+    are resolved in half the rounds of bisection, and a round's cost is mostly its
+    fixed overhead); the loop is bounded by ``max_rounds`` and ``max_panels``.
 
     Parameters
     ----------
@@ -66,8 +78,8 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
         The final nodes and weights (the fine rule of every panel), usable as a
         quadrature rule adapted to this integrand.
     """
-    coarse_x, coarse_w = legendre.leggauss(nodes)
-    fine_x, fine_w = legendre.leggauss(2 * nodes)
+    coarse_x, coarse_w = _legendre_rule(nodes)
+    fine_x, fine_w = _legendre_rule(2 * nodes)
     edges = np.linspace(0.0, 1.0, panels + 1)
     lefts, widths = edges[:-1], np.diff(edges)
     done_s: list[np.ndarray] = []
@@ -88,16 +100,18 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
         if not np.all(np.isfinite(est_f)):
             weights = np.repeat(half[:, 0], 2 * nodes) * np.tile(fine_w, len(half))
             return float('inf'), xs_f, weights
-        last = round_index == max_rounds - 1 or 2 * np.count_nonzero(bad) + len(done_s) \
-            > max_panels
+        open_panels = sum(len(w) for w in done_w) // (2 * nodes) + len(est_f)
+        last = round_index == max_rounds - 1 or open_panels + (split - 1) * np.count_nonzero(
+            bad) > max_panels
         keep = ~bad | last
         done_s.append(xs_f.reshape(-1, 2 * nodes)[keep].reshape(-1))
         done_w.append((half[keep] * fine_w[None, :]).reshape(-1))
         total_done += float(np.sum(est_f[keep]))
         if not np.any(~keep):
             break
-        lefts = np.concatenate([lefts[~keep], lefts[~keep] + 0.5 * widths[~keep]])
-        widths = np.concatenate([0.5 * widths[~keep], 0.5 * widths[~keep]])
+        part = widths[~keep] / split
+        lefts = np.concatenate([lefts[~keep] + k * part for k in range(split)])
+        widths = np.tile(part, split)
     s = np.concatenate(done_s)
     w = np.concatenate(done_w)
     order = np.argsort(s)
@@ -284,24 +298,26 @@ class Segment:
     def peak_unit_commands(self, samples: int = 513) -> tuple[float, float]:
         """Return max |ṽ1| and max |L ṽ2| over the segment (unit time).
 
-        A uniform grid, then three zooms (by 1/32) around each grid maximum.
+        A uniform grid, then three zooms (by 1/16) around each grid maximum; the zoom
+        grids of ṽ1 and ṽ2 are evaluated together.
         """
         s = np.linspace(0.0, 1.0, samples)
         _, v1, v2 = unit_commands(self.chart, self.trajectory, s)
-        peaks = []
-        for values, column in ((np.abs(v1), 0), (np.abs(v2), 1)):
+        best_s, best = [], []
+        for values in (np.abs(v1), np.abs(v2)):
             k = int(np.argmax(values))
-            best_s, best = float(s[k]), float(values[k])
-            width = 1.0 / (samples - 1)
-            for _ in range(3):
-                grid = np.clip(np.linspace(best_s - width, best_s + width, 33), 0.0, 1.0)
-                local = np.abs(unit_commands(self.chart, self.trajectory, grid)[1 + column])
+            best_s.append(float(s[k]))
+            best.append(float(values[k]))
+        width = 1.0 / (samples - 1)
+        for _ in range(3):
+            grids = [np.clip(np.linspace(c - width, c + width, 33), 0.0, 1.0) for c in best_s]
+            _, w1, w2 = unit_commands(self.chart, self.trajectory, np.concatenate(grids))
+            for column, local in enumerate((np.abs(w1[:33]), np.abs(w2[33:]))):
                 j = int(np.argmax(local))
-                if local[j] > best:
-                    best_s, best = float(grid[j]), float(local[j])
-                width /= 16.0
-            peaks.append(best)
-        return peaks[0], peaks[1] * self.hitch_length
+                if local[j] > best[column]:
+                    best_s[column], best[column] = float(grids[column][j]), float(local[j])
+            width /= 16.0
+        return best[0], best[1] * self.hitch_length
 
     def min_margin(self, samples: int = 257) -> tuple[float, float, int]:
         """Return the smallest chart margin along the segment, refined where it shrinks.

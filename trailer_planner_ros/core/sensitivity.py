@@ -33,8 +33,11 @@ from .quadrature import KRTrajectory
 
 __all__ = ['segment_sensitivity', 'chain_gain', 'closed_loop_gain']
 
-#: Samples of s ∈ [0, 1] for the quadratures and the maximum.
-SAMPLES = 1025
+#: Samples of s ∈ [0, 1] for the quadratures and the maximum. On 72 plans (n = 1..3,
+#: both modes, gains 2 to 8e4) the gain on 257 samples was within 1 % of the gain on
+#: 4097 (on 129 within 2 %), well inside the bound's factor-of-two separation of plans
+#: that reach the goal from plans that miss it.
+SAMPLES = 257
 
 #: Relative step of the central differences of ψ.
 _STEP = 1e-6
