@@ -254,23 +254,27 @@ NEAR_BOUNDARY_PAIR = ([-0.7218085714701388, -0.299083199388986, -0.1739697920227
                        -1.641134891356307])
 
 
-def test_near_boundary_plan_is_refused_for_its_closed_loop_gain():
-    with pytest.raises(UnreachableError, match=r'amplifies a perturbation by 2\.\d+e\+05'):
-        plan(*NEAR_BOUNDARY_PAIR, duration=1.0)
-
-
-def test_bounded_step_reference_integration_of_a_near_boundary_plan(monkeypatch):
-    from trailer_planner_ros.core import planner as planner_module
-    monkeypatch.setattr(planner_module, 'MAX_CLOSED_LOOP_GAIN', 1e6)
+def test_near_boundary_pair_is_planned_as_a_reanchored_chain():
+    """Its chain's two segments each pass the gain bound; their product does not."""
+    from trailer_planner_ros.core import MAX_CLOSED_LOOP_GAIN, closed_loop_gain
     start, goal = NEAR_BOUNDARY_PAIR
     result = plan(start, goal, duration=1.0)
-    assert 1e5 < result.closed_loop_gain <= 1e6
-    assert result.predicted_final_error <= 1e-9
-    # With a bounded step the closed loop on the true equations ends on the goal; the
-    # unbounded DOP853 run may end farther (its error estimate misses the loop's
-    # sensitivity), never closer than the reference by more than rounding.
-    reference = execute(result, rtol=1e-13, atol=1e-13, max_step=1e-3).final
-    default = execute(result).final
+    assert len(result.segments) == 2
+    assert result.closed_loop_gain <= MAX_CLOSED_LOOP_GAIN
+    product = closed_loop_gain([(s.chart, s.trajectory) for s in result.segments])
+    assert MAX_CLOSED_LOOP_GAIN < product <= 10 * MAX_CLOSED_LOOP_GAIN
+    assert configuration_error(execute(result).final, np.asarray(goal)) <= 1e-9
+
+
+def test_bounded_step_reference_integration_of_a_near_boundary_plan():
+    start, goal = NEAR_BOUNDARY_PAIR
+    result = plan(start, goal, duration=1.0)
+    # Without re-anchoring, the closed loop carries every error to the goal. With a
+    # bounded step it ends on the goal; the unbounded DOP853 run may end farther (its
+    # error estimate misses the loop's sensitivity), never closer than the reference
+    # by more than rounding.
+    reference = execute(result, rtol=1e-13, atol=1e-13, max_step=1e-3, reanchor=False).final
+    default = execute(result, reanchor=False).final
     assert configuration_error(reference, np.asarray(goal)) <= 1e-9
     assert configuration_error(default, np.asarray(goal)) >= \
         configuration_error(reference, np.asarray(goal)) - 1e-12

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from trailer_planner_ros import conversions
-from trailer_planner_ros.core import (MAX_CLOSED_LOOP_GAIN, UnreachableError, closed_loop_gain,
+from trailer_planner_ros.core import (MAX_CLOSED_LOOP_GAIN, ChartDomainError,
+                                      ConfigurationError, UnreachableError, closed_loop_gain,
                                       execute, plan, segment_sensitivity)
 from trailer_planner_ros.core import planner as planner_module
 
@@ -27,9 +28,63 @@ def test_start_map_predicts_a_perturbed_closed_loop(case, mode):
     rng = np.random.default_rng(3)
     direction = rng.normal(size=start.size)
     delta = 1e-7 * direction / np.max(np.abs(direction))
-    final = execute(result, start=start + delta, rtol=1e-13, atol=1e-13, max_step=1e-3).final
+    final = execute(result, start=start + delta, rtol=1e-13, atol=1e-13, max_step=1e-3,
+                    reanchor=False).final
     predicted = maps[0] @ delta
     assert np.allclose(final - goal, predicted, rtol=0.05, atol=1e-3 * np.max(np.abs(predicted)))
+    # Re-anchored (the default), the same perturbation is corrected at the start.
+    corrected = execute(result, start=start + delta, rtol=1e-13, atol=1e-13).final
+    assert np.max(np.abs(corrected - goal)) <= 1e-9 < 0.1 * np.max(np.abs(predicted))
+
+
+def test_reanchored_segment_starts_at_the_state_and_keeps_its_end():
+    """The corrected controls start at φ(ζ'), end at the planned x(1), and move by O(δ)."""
+    result = plan(*FIGURE_1, duration=1.0)
+    segment = result.segments[0]
+    assert segment.reanchored(result.start) is segment
+    delta = 1e-6 * np.array([1.0, -1.0, 0.5, -0.5, 1.0])
+    moved = segment.reanchored(result.start + delta)
+    trajectory = moved.trajectory
+    assert np.allclose(trajectory.start, segment.chart.phi(result.start + delta), rtol=0,
+                       atol=1e-15)
+    assert np.allclose(trajectory.end, segment.trajectory.end, rtol=0, atol=1e-11)
+    change = np.max(np.abs(trajectory.controls.vector - segment.trajectory.controls.vector))
+    assert 0.0 < change <= 1e4 * 1e-6
+    assert (moved.t_start, moved.duration, moved.chart) == (segment.t_start, segment.duration,
+                                                           segment.chart)
+
+
+def test_reanchoring_rejects_a_state_outside_the_chart_and_bad_flags():
+    result = plan(*FIGURE_1, duration=1.0)
+    outside = result.start.copy()
+    outside[3] = outside[2] + math.pi  # joint 1 folded: outside every chart's sheet
+    with pytest.raises(ChartDomainError, match='outside'):
+        result.segments[0].reanchored(outside)
+    with pytest.raises(ConfigurationError, match='reanchor must be True or False'):
+        execute(result, reanchor='yes')
+
+
+# A three-trailer pair of the 500-pair benchmark (index 457): no chart holds start and
+# goal, and the chain found has segments with gains below the bound whose product is
+# above it.
+CHAIN = ([0.2726649563906647, 0.46560908290914305, -0.9698687907468702, 0.3361052581652606,
+          -0.48488631186206854, -1.981216239064718],
+         [0.9643462045004505, -0.22053907697658248, -0.7436596416641141, -2.7034704624447112,
+          -3.787424807887162, -3.881683139651363])
+
+
+def test_chain_whose_gains_multiply_reaches_its_goal_once_reanchored():
+    start, goal = (np.array(v) for v in CHAIN)
+    result = plan(start, goal, duration=1.0, time_limit=20.0)
+    assert len(result.segments) >= 2
+    assert result.closed_loop_gain <= MAX_CLOSED_LOOP_GAIN
+    product = closed_loop_gain([(s.chart, s.trajectory) for s in result.segments])
+    assert product > 10 * MAX_CLOSED_LOOP_GAIN
+    reanchored = execute(result).final
+    assert np.max(np.abs(reanchored - goal)) <= 1e-7
+    # Without re-anchoring the error of the first junction is multiplied on.
+    carried = execute(result, reanchor=False).final
+    assert np.max(np.abs(carried - goal)) > 1e-7
 
 
 def test_map_at_the_end_is_the_identity_and_gain_is_its_maximum():

@@ -14,13 +14,16 @@ __all__ = ['execute']
 
 def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: float = 1e-12,
             start: np.ndarray | None = None, samples_per_segment: int = 50,
-            max_step: float = np.inf) -> Trajectory:
+            max_step: float = np.inf, reanchor: bool = True) -> Trajectory:
     """Integrate ζ' = τ1 v1 + τ2 v2 under the plan's commands, one segment at a time.
 
     Closed loop (paper §5, step iv): v = inverse feedback at the *integrated* state along
-    the plan's KR controls u(t). Open loop: the planned v(t). Each segment is integrated
-    on its own time interval (DOP853), so the command discontinuities at the segment
-    junctions are never stepped over.
+    the plan's KR controls u(t); with ``reanchor`` every segment's controls are first
+    corrected from the state that actually reached its start
+    (:meth:`.segment.Segment.reanchored`), so that an error does not travel on from one
+    segment to the next. Open loop: the planned v(t). Each segment is integrated on its
+    own time interval (DOP853), so the command discontinuities at the segment junctions
+    are never stepped over.
 
     Parameters
     ----------
@@ -37,6 +40,10 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
         can miss the error of the closed loop near a chart's boundary, where the
         inverse feedback is ill-conditioned; a bounded step gives a reference
         integration.
+    reanchor : bool
+        Closed loop only: re-anchor each segment at the state reached at its start
+        (default). Without it a perturbation grows by the plan's chain of perturbation
+        maps (:func:`.sensitivity.closed_loop_gain`).
 
     Returns
     -------
@@ -47,6 +54,8 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
     ------
     ChartDomainError
         Closed loop: the state left the active segment's chart.
+    PlanningError
+        Re-anchoring a segment did not converge.
     ConfigurationError
         Malformed arguments (``plan`` not a Plan, a bad ``start``, tolerances, sample
         count or ``max_step``); the integration failed, diverged or needed more than
@@ -63,6 +72,8 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
     if isinstance(max_step, (bool, np.bool_)) or not step > 0.0:
         raise ConfigurationError(f'max_step must be a positive number of seconds, got '
                                  f'{max_step!r}')
+    if not isinstance(reanchor, (bool, np.bool_)):
+        raise ConfigurationError(f'reanchor must be True or False, got {reanchor!r}')
     z = validate_configuration(plan.start if start is None else start, plan.trailers,
                                name='start configuration').copy()
     length = plan.hitch_length
@@ -71,6 +82,8 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
         if closed_loop:
             # The state entering a segment must lie in its chart.
             segment.chart.phi(segment.to_unit(z))
+            if reanchor:
+                segment = segment.reanchored(z)
 
             def rhs(t: float, q: np.ndarray, seg=segment) -> np.ndarray:
                 v1, v2 = seg.feedback_commands(t, q, check=False)

@@ -83,9 +83,11 @@ class Plan:
     reason : str
         How the plan was composed (number of segments and why).
     closed_loop_gain : float
-        Largest factor by which a perturbation of the configuration grows by the goal
-        under the closed loop (:func:`.sensitivity.closed_loop_gain`; unit model);
-        NaN when not computed.
+        Largest factor by which a perturbation of the configuration grows by the end
+        of its segment under the closed loop, the largest over the segments
+        (:func:`.sensitivity.closed_loop_gain` of each; unit model). With the segments
+        re-anchored at their starts (:func:`.execution.execute`) it bounds the growth
+        until the goal. NaN when not computed.
     """
 
     trailers: int

@@ -28,11 +28,15 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    in proportion to their need), or the smallest that keeps |v1| ≤ max_yaw_rate and
    |v2| ≤ max_speed.
 7. **Verification.** The planned end configuration must match the goal to 1e-9 (m,
-   rad) or :class:`.errors.PlanningError` is raised, and the plan's closed-loop gain
-   (:mod:`.sensitivity`) must not exceed :data:`MAX_CLOSED_LOOP_GAIN` — every segment
-   is held to it during the search, so that via points and chains are tried instead —
-   or :class:`.errors.UnreachableError` is raised: a plan that misses its goal, open or
-   closed loop, is never returned.
+   rad) or :class:`.errors.PlanningError` is raised, and every segment's closed-loop
+   gain (:mod:`.sensitivity`) must not exceed :data:`MAX_CLOSED_LOOP_GAIN` — each is
+   held to it during the search, so that the other root, via points and chains are
+   tried instead — or :class:`.errors.UnreachableError` is raised: a plan that misses
+   its goal, open or closed loop, is never returned. The bound is per segment because
+   the closed loop re-anchors every segment at the state that reaches its start
+   (:meth:`.segment.Segment.reanchored`, :func:`.execution.execute`): an error left
+   at a junction is corrected there instead of being multiplied by the next segment's
+   gain.
 """
 
 from __future__ import annotations
@@ -72,11 +76,14 @@ _MARGIN_FLOOR = 1e-6
 #: whose own end points lie closer to the boundary is held to half their margin.
 ACCEPT_MARGIN = 1e-3
 
-#: Largest accepted closed-loop gain: a perturbation of 1e-12 (the tolerance of the
-#: closed-loop checks of issue 3) may grow to at most 1e-7 (their bound) by the goal.
+#: Largest accepted closed-loop gain of a segment: a perturbation of 1e-12 (the
+#: tolerance of the closed-loop checks of issue 3) may grow to at most 1e-7 (their
+#: bound) by the segment's end.
 #: On the 500-pair benchmark each of the 23 plans whose closed loop (DOP853, rtol = atol
 #: = 1e-12) missed 1e-7 had a gain of at least 2.2e5; of 30 sampled plans that reached
-#: the goal, the largest gain was 1.8e5.
+#: the goal, the largest gain was 1.8e5. (Products over a chain are not bounded: on 10
+#: chains refused for products of 1.3e5 to 8e7, all of them with every segment below
+#: the bound, the re-anchored closed loop reached the goal within 7e-12 to 2.5e-9.)
 MAX_CLOSED_LOOP_GAIN = 1e5
 
 
@@ -84,12 +91,12 @@ class _Piece:
     """A unit-model segment before time scaling, with what its checks measured."""
 
     def __init__(self, chart: Chart, trajectory: KRTrajectory, reason: str,
-                 method: str, maps: np.ndarray, margin: float) -> None:
+                 method: str, gain: float, margin: float) -> None:
         self.chart = chart
         self.trajectory = trajectory
         self.reason = reason
         self.method = method
-        self.maps = maps  # segment_sensitivity(chart, trajectory), for the plan's gain
+        self.gain = gain  # its closed-loop gain (sensitivity.chain_gain of its maps)
         self.margin = margin  # Segment.min_margin()[0] (it does not depend on time scaling)
         self.unit_effort = math.nan  # unit_effort(...), when it was needed for a ranking
 
@@ -259,11 +266,11 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
             if not allow_fold:
                 _check_no_fold(chart, [trajectory], za)
             margin = _check_margin(chart, [trajectory], floor)[0][0]
-            (maps,) = _check_gain(chart, [trajectory])
+            gain = _check_gain(chart, trajectory)
         except UnreachableError as exc:
             reasons.append(str(exc))
             continue
-        passed.append(_Piece(chart, trajectory, '', method, maps, margin))
+        passed.append(_Piece(chart, trajectory, '', method, gain, margin))
     if not passed:
         raise UnreachableError(reasons[0])
     if len(passed) == 1:
@@ -336,9 +343,6 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
                                        allow_fold)
         except UnreachableError:
             continue
-        gain = chain_gain([first.maps, second.maps])
-        if not gain <= MAX_CLOSED_LOOP_GAIN:
-            continue
         first.reason = second.reason = (f'via point in chart {chart.pattern} because one '
                                         f'segment fails: {why}')
         return [first, second]
@@ -364,22 +368,19 @@ def _check_margin(chart: Chart, trajectories: list[KRTrajectory], floor: float
     return found
 
 
-def _check_gain(chart: Chart, trajectories: list[KRTrajectory]) -> list[np.ndarray]:
-    """Raise UnreachableError when the closed loop of these segments is ill-conditioned.
-
-    Returns each segment's perturbation maps (:func:`.sensitivity.segment_sensitivity`).
-    """
-    maps = [segment_sensitivity(chart, t)[1] for t in trajectories]
-    gain = chain_gain(maps)
+def _check_gain(chart: Chart, trajectory: KRTrajectory) -> float:
+    """Return a segment's closed-loop gain; raise UnreachableError above the bound."""
+    gain = chain_gain([segment_sensitivity(chart, trajectory)[1]])
     if not gain <= MAX_CLOSED_LOOP_GAIN:
         raise UnreachableError(_gain_reason(gain, f'in chart {chart.pattern}'))
-    return maps
+    return gain
 
 
 def _gain_reason(gain: float, where: str) -> str:
     return (f'the closed loop of the path {where} amplifies a perturbation by {gain:.3g} '
             f'(at most {MAX_CLOSED_LOOP_GAIN:g} is accepted: a rounding error of 1e-12 '
-            f'would miss the goal by more than {1e-12 * MAX_CLOSED_LOOP_GAIN:g})')
+            f'would miss the end of the segment by more than '
+            f'{1e-12 * MAX_CLOSED_LOOP_GAIN:g})')
 
 
 def _check_no_fold(chart: Chart, trajectories: list[KRTrajectory], za: np.ndarray) -> None:
@@ -598,12 +599,9 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     if not (angle_error <= GOAL_TOLERANCE and position_error <= position_tolerance):
         raise PlanningError(f'planned end configuration misses the goal by {error:.3g} '
                             f'(tolerance {GOAL_TOLERANCE:g}); refusing the plan')
-    # Every segment's maps were computed when it passed its own check; a chain's may
-    # still multiply beyond the bound.
-    gain = chain_gain([piece.maps for piece in pieces])
-    if not gain <= MAX_CLOSED_LOOP_GAIN:
-        raise UnreachableError(_gain_reason(gain, f'of the {len(segments)}-segment plan '
-                                                  f'found ({reason})'))
+    # Every segment passed its own gain check; re-anchored at each junction, the plan's
+    # closed loop is as sensitive as its worst segment.
+    gain = max(piece.gain for piece in pieces)
     crossings = tuple(Crossing(j, ts) for seg in segments for j, ts in seg.singular_crossings())
     margin = min(piece.margin for piece in pieces)
     effort = sum((piece.unit_effort if math.isfinite(piece.unit_effort) else seg.unit_effort())

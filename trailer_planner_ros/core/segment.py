@@ -9,7 +9,7 @@ length L scales positions and the speed by L (see :mod:`.model`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import functools
 import math
 
@@ -19,9 +19,15 @@ from numpy.polynomial import legendre
 
 from .chart import Chart
 from .errors import ConfigurationError
-from .quadrature import KRTrajectory
+from .quadrature import KRTrajectory, kr_trajectory
+from .solver import project_to_endpoint
 
-__all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_effort']
+__all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_effort',
+           'REANCHOR_ITERATIONS']
+
+#: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
+#: converges in one or two).
+REANCHOR_ITERATIONS = 20
 
 
 @functools.lru_cache(maxsize=32)
@@ -233,6 +239,43 @@ class Segment:
     def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the shifted Chebyshev coefficients of u1 and u2 on s ∈ [0, 1]."""
         return self.trajectory.controls.u1, self.trajectory.controls.u2
+
+    def reanchored(self, zeta: ArrayLike) -> 'Segment':
+        """Return this segment with its controls corrected to start from ``zeta``.
+
+        A closed loop that reaches the segment's start a little off the plan (rounding,
+        a measurement) carries the error on through the segment (the inverse feedback
+        does not correct it, :mod:`.sensitivity`). Re-anchored, the segment starts at
+        p' = φ(ζ) and still ends at its planned KR end point q = x(1): the controls are
+        corrected by minimum-norm Gauss–Newton steps on the exact polynomial end-point
+        map (:func:`.solver.project_to_endpoint`, relative residual ≤ 1e-12). For a
+        small error the correction is small and of the same order.
+
+        Parameters
+        ----------
+        zeta : array_like, shape (n + 3,)
+            The physical configuration reached at ``t_start``.
+
+        Returns
+        -------
+        Segment
+            Same chart, times and controls' degrees; the same object when ζ already
+            maps to the planned start exactly.
+
+        Raises
+        ------
+        ChartDomainError
+            ``zeta`` is outside the segment's chart.
+        PlanningError
+            The correction did not converge within :data:`REANCHOR_ITERATIONS` steps.
+        """
+        p = self.chart.phi(self.to_unit(np.asarray(zeta, dtype=float)))
+        if np.array_equal(p, self.trajectory.start):
+            return self
+        flags = self.chart.pattern.singular
+        controls = project_to_endpoint(flags, p, self.trajectory.end, self.trajectory.controls,
+                                       max_iterations=REANCHOR_ITERATIONS)
+        return replace(self, trajectory=kr_trajectory(flags, p, controls))
 
     def local_time(self, t: ArrayLike) -> np.ndarray:
         """Return the normalised time s = (t − t_start) / duration, clipped to [0, 1]."""

@@ -20,6 +20,12 @@ next). The *closed-loop gain* of a plan is max over s of ‖M_total(s)‖∞: th
 which the worst perturbation — an integrator's rounding, a measurement error — grows
 by the goal. Plans whose path lies close to a chart boundary or whose commands are
 violent have large gains; their closed loop misses the goal even on a perfect model.
+
+Re-anchored execution (:func:`.execution.execute`'s default) corrects every segment's
+controls from the state that reaches its start, which removes the error carried into
+it: there each segment's own gain is what counts (the planner holds each to
+:data:`.planner.MAX_CLOSED_LOOP_GAIN`), and the gain of a chain describes execution
+without re-anchoring.
 """
 
 from __future__ import annotations
