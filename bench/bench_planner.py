@@ -1,8 +1,10 @@
 """Benchmark of the planner (issue 3): planning time per n and mode, success and segments.
 
-Run: ``python bench/bench_planner.py [--cases K]``. Cases are seeded random start/goal
-pairs: ξ in [−1, 1]², θ0 in [−1, 1], hitch angles in [−2, 2], every fourth case with a
-joint exactly on the singular locus at the start or the goal; T = 1 s, L = 1 m. The
+Run: ``python bench/bench_planner.py [--cases K]``. First the paper's Figures 1 and 2
+(one segment each; 20 timed runs in the minimal mode, 5 in the gentle mode, wall and
+CPU), then seeded random start/goal pairs: ξ in [−1, 1]², θ0 in [−1, 1], hitch angles
+in [−2, 2], every fourth case with a joint exactly on the singular locus at the start
+or the goal; T = 1 s, L = 1 m. The
 planning time is what :func:`plan` reports (chart + solve + domain check + crossings +
 summary) plus sampling at 100 Hz, measured on the successful cases; each case is planned
 once to warm the caches, then timed.
@@ -19,6 +21,32 @@ import warnings
 import numpy as np
 
 from trailer_planner_ros.core import TrailerPlannerError, plan
+
+GOAL = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
+FIGURES = {
+    'figure 1': ([0.0, 0.0, 0.0, 0.0, math.pi / 4], GOAL),
+    'figure 2': ([0.0, 0.0, 0.0, -math.pi / 4, 0.0], GOAL),
+}
+
+
+def figure_rows(modes: list[str], repeats: int = 20) -> None:
+    """Print the planning time of the paper's figures (plan + 100 Hz sampling)."""
+    print('\n| case | mode | segments | wall median | wall min | CPU median |')
+    print('|---|---|---|---|---|---|')
+    for name, (start, goal) in FIGURES.items():
+        for mode in modes:
+            runs = repeats if mode == 'minimal' else max(3, repeats // 4)
+            plan(start, goal, mode=mode, duration=1.0)
+            walls, cpus = [], []
+            for _ in range(runs):
+                began, began_cpu = time.perf_counter(), time.process_time()
+                result = plan(start, goal, mode=mode, duration=1.0)
+                result.sample(100.0)
+                walls.append(time.perf_counter() - began)
+                cpus.append(time.process_time() - began_cpu)
+            print(f'| {name} | {mode} | {len(result.segments)} | '
+                  f'{1e3 * np.median(walls):.1f} ms | {1e3 * min(walls):.1f} ms | '
+                  f'{1e3 * np.median(cpus):.1f} ms |', flush=True)
 
 
 def random_case(rng: np.random.Generator, n: int, singular: bool) -> tuple:
@@ -48,6 +76,7 @@ def main() -> None:
     warnings.filterwarnings('ignore')
     print(f'machine: {platform.machine()}, python {platform.python_version()}, '
           f'{args.cases} cases per row, T = 1 s')
+    figure_rows(args.modes.split(','))
     print('\n| mode | n | success | median time | p95 time | segments (median, max) |')
     print('|---|---|---|---|---|---|')
     for mode in args.modes.split(','):

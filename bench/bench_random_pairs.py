@@ -146,7 +146,7 @@ def main() -> int:
     parser.add_argument('--pairs', type=int, default=500)
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--mode', default='gentle')
-    parser.add_argument('--time-limit', type=float, default=30.0)
+    parser.add_argument('--time-limit', type=float, default=10.0)
     parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
                                                       'random_pairs'))
     parser.add_argument('--rebuild', action='store_true',

@@ -12,8 +12,9 @@ clock starts). The cases are the paper's Figures 1 and 2 (n = 2) and K seeded ra
 start/goal pairs for each n = 1..4 (default K = 40; ``--quick``: 3).
 
 Every plan is re-simulated on the true trailer equations (``solve_ivp``, DOP853,
-rtol = atol = 1e-12): ours by ``execute(plan, closed_loop=True)``, the baseline's
-piecewise-constant controls open loop. Per case and method the bench records success
+rtol = atol = 1e-12): ours by ``execute(plan, closed_loop=True)`` (inverse feedback at
+the integrated state, each segment re-anchored at the state reaching its start), the
+baseline's piecewise-constant controls open loop. Per case and method the bench records success
 (final error ≤ 1e-6, max-norm, angles mod 2π), the median planning time over the
 repeats, the final error, the effort, the singular crossings (sign changes of the cosine
 of each hitch angle along the re-simulated path) and the largest |hitch angle|; then per

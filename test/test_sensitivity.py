@@ -110,3 +110,18 @@ def test_plans_above_the_gain_bound_are_refused(monkeypatch):
     with pytest.raises(UnreachableError, match=r'amplifies a perturbation by .*at most 1 is '
                                                r'accepted.* by more than 1e-12\)'):
         plan(*FIGURE_1, duration=1.0, time_limit=5.0)
+
+
+# Pair 112 of the 500-pair benchmark (three trailers, a chain of three segments, effort
+# about 1.3e5): some of DOP853's trial stages land far outside the configurations' range.
+FAR_TRIAL_STAGES = ([-0.693611589795986, -0.7314551074342457, -0.8585959268363412,
+                     -2.036773414071858, -0.9600487486429046, -2.1265659034848867],
+                    [-0.059855079103256825, -0.8981260237938833, -0.9675866674847893,
+                     0.8199339854449639, -0.48231908384193534, -1.0827713917314103])
+
+
+def test_trial_stages_outside_the_configuration_range_are_rejected_not_fatal():
+    start, goal = (np.array(v) for v in FAR_TRIAL_STAGES)
+    result = plan(start, goal, duration=1.0, time_limit=20.0)
+    final = execute(result).final
+    assert np.max(np.abs(final - goal)) <= 1e-7

@@ -86,7 +86,13 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
                 segment = segment.reanchored(z)
 
             def rhs(t: float, q: np.ndarray, seg=segment) -> np.ndarray:
-                v1, v2 = seg.feedback_commands(t, q, check=False)
+                try:
+                    v1, v2 = seg.feedback_commands(t, q, check=False)
+                except ConfigurationError:
+                    # A trial stage thrown far off (angles beyond the configurations'
+                    # range) by the ill-conditioned feedback near a chart boundary: a
+                    # non-finite slope makes the error control reject the step.
+                    return np.full(q.shape, np.inf)
                 return raw_velocity(q, v1, v2, length)
         else:
 
