@@ -125,3 +125,28 @@ def test_trial_stages_outside_the_configuration_range_are_rejected_not_fatal():
     result = plan(start, goal, duration=1.0, time_limit=20.0)
     final = execute(result).final
     assert np.max(np.abs(final - goal)) <= 1e-7
+
+
+# Case n2-00 of bench/compare.py (two trailers, minimal mode): the rounding of its
+# violent segment's end-point map sits just above 1e-12 relative.
+ROUNDING_ABOVE_TOLERANCE = ([-0.14587143928898572, 0.12015729603729786, -0.7231406457595249,
+                             -1.6851983853055614, -0.11440205851066487],
+                            [-0.3916643427090365, -0.09416977993451314, 0.8274054816602314,
+                             1.629454739778227, 1.143307186213245])
+
+
+def test_reanchoring_accepts_the_fallback_tolerance_where_rounding_needs_it():
+    from trailer_planner_ros.core.segment import REANCHOR_FALLBACK_TOLERANCE
+    from trailer_planner_ros.core.solver import endpoint_residual
+    start, goal = (np.array(v) for v in ROUNDING_ABOVE_TOLERANCE)
+    result = plan(start, goal, mode='minimal', duration=1.0, time_limit=20.0)
+    trajectory = execute(result)
+    assert np.max(np.abs(trajectory.final - goal)) <= 1e-6
+    # Every segment re-anchored at the state its predecessor reached ends where planned.
+    state = result.start
+    for segment, end in zip(result.segments, [s.t_end for s in result.segments]):
+        moved = segment.reanchored(state)
+        residual = endpoint_residual(segment.chart.pattern.singular, moved.trajectory.start,
+                                     segment.trajectory.end, moved.trajectory.controls)
+        assert residual <= REANCHOR_FALLBACK_TOLERANCE
+        state = trajectory.zeta[np.searchsorted(trajectory.t, end)]

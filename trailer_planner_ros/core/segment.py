@@ -18,16 +18,19 @@ from numpy.typing import ArrayLike
 from numpy.polynomial import legendre
 
 from .chart import Chart
-from .errors import ConfigurationError
+from .errors import ConfigurationError, PlanningError
 from .quadrature import KRTrajectory, kr_trajectory
 from .solver import project_to_endpoint
 
 __all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_effort',
-           'REANCHOR_ITERATIONS']
+           'REANCHOR_ITERATIONS', 'REANCHOR_FALLBACK_TOLERANCE']
 
 #: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
 #: converges in one or two).
 REANCHOR_ITERATIONS = 20
+#: Relative end-point residual a re-anchored segment is held to when 1e-12 is below
+#: the rounding of its end-point map: an error of this order at the segment's end.
+REANCHOR_FALLBACK_TOLERANCE = 1e-10
 
 
 @functools.lru_cache(maxsize=32)
@@ -248,7 +251,8 @@ class Segment:
         does not correct it, :mod:`.sensitivity`). Re-anchored, the segment starts at
         p' = φ(ζ) and still ends at its planned KR end point q = x(1): the controls are
         corrected by minimum-norm Gauss–Newton steps on the exact polynomial end-point
-        map (:func:`.solver.project_to_endpoint`, relative residual ≤ 1e-12). For a
+        map (:func:`.solver.project_to_endpoint`, relative residual ≤ 1e-12, or
+        :data:`REANCHOR_FALLBACK_TOLERANCE` where rounding does not allow it). For a
         small error the correction is small and of the same order.
 
         Parameters
@@ -267,14 +271,24 @@ class Segment:
         ChartDomainError
             ``zeta`` is outside the segment's chart.
         PlanningError
-            The correction did not converge within :data:`REANCHOR_ITERATIONS` steps.
+            The correction did not reach :data:`REANCHOR_FALLBACK_TOLERANCE` within
+            :data:`REANCHOR_ITERATIONS` steps.
         """
         p = self.chart.phi(self.to_unit(np.asarray(zeta, dtype=float)))
         if np.array_equal(p, self.trajectory.start):
             return self
         flags = self.chart.pattern.singular
-        controls = project_to_endpoint(flags, p, self.trajectory.end, self.trajectory.controls,
-                                       max_iterations=REANCHOR_ITERATIONS)
+        try:
+            controls = project_to_endpoint(flags, p, self.trajectory.end,
+                                           self.trajectory.controls,
+                                           max_iterations=REANCHOR_ITERATIONS)
+        except PlanningError:
+            # The rounding of a violent segment's end-point map can sit just above
+            # 1e-12 (2.6e-12 on one minimal plan of the comparison): accept 1e-10.
+            controls = project_to_endpoint(flags, p, self.trajectory.end,
+                                           self.trajectory.controls,
+                                           max_iterations=REANCHOR_ITERATIONS,
+                                           tolerance=REANCHOR_FALLBACK_TOLERANCE)
         return replace(self, trajectory=kr_trajectory(flags, p, controls))
 
     def local_time(self, t: ArrayLike) -> np.ndarray:
