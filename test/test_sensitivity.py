@@ -50,8 +50,8 @@ def test_reanchored_segment_starts_at_the_state_and_keeps_its_end():
     assert np.allclose(trajectory.end, segment.trajectory.end, rtol=0, atol=1e-11)
     change = np.max(np.abs(trajectory.controls.vector - segment.trajectory.controls.vector))
     assert 0.0 < change <= 1e4 * 1e-6
-    assert (moved.t_start, moved.duration, moved.chart) == (segment.t_start, segment.duration,
-                                                           segment.chart)
+    assert moved.chart is segment.chart
+    assert (moved.t_start, moved.duration) == (segment.t_start, segment.duration)
 
 
 def test_reanchoring_rejects_a_state_outside_the_chart_and_bad_flags():
