@@ -21,7 +21,6 @@ limit so that results do not depend on the machine's load.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import sys
@@ -34,13 +33,7 @@ from trailer_planner_ros.core import TrailerPlannerError, plan
 from trailer_planner_ros.core import planner as planner_module
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_planner import random_case  # noqa: E402  (the same seeded pairs)
-
-_GOAL = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
-FIGURES = {
-    'figure 1': ([0.0, 0.0, 0.0, 0.0, math.pi / 4], _GOAL),
-    'figure 2': ([0.0, 0.0, 0.0, -math.pi / 4, 0.0], _GOAL),
-}
+from bench_planner import FIGURES, random_case  # noqa: E402  (the same cases)
 
 #: Wall and CPU seconds spent inside gentle_controls during the current plan() call.
 _GENTLE_TIME = [0.0, 0.0]

@@ -22,10 +22,11 @@ import numpy as np
 
 from trailer_planner_ros.core import TrailerPlannerError, plan
 
-GOAL = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
+_GOAL = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
+#: The paper's Figures 1 and 2 (start, goal); bench_gentle.py times them too.
 FIGURES = {
-    'figure 1': ([0.0, 0.0, 0.0, 0.0, math.pi / 4], GOAL),
-    'figure 2': ([0.0, 0.0, 0.0, -math.pi / 4, 0.0], GOAL),
+    'figure 1': ([0.0, 0.0, 0.0, 0.0, math.pi / 4], _GOAL),
+    'figure 2': ([0.0, 0.0, 0.0, -math.pi / 4, 0.0], _GOAL),
 }
 
 

@@ -215,9 +215,9 @@ def test_paths_grazing_the_chart_boundary_are_refused(name):
     trajectory = kr_trajectory(chart.pattern.singular, p, solution.controls)
     margin = Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin()[0]
     assert 0.0 < margin < 1.0
-    planner._check_margin(chart, [trajectory], margin)
+    assert planner._check_margin(chart, trajectory, margin) == margin
     with pytest.raises(UnreachableError, match='comes within margin .* of the chart boundary'):
-        planner._check_margin(chart, [trajectory], 1.01 * margin)
+        planner._check_margin(chart, trajectory, 1.01 * margin)
 
 
 @pytest.mark.parametrize('n', [1, 2, 3])

@@ -144,9 +144,9 @@ def test_reanchoring_accepts_the_fallback_tolerance_where_rounding_needs_it():
     assert np.max(np.abs(trajectory.final - goal)) <= 1e-6
     # Every segment re-anchored at the state its predecessor reached ends where planned.
     state = result.start
-    for segment, end in zip(result.segments, [s.t_end for s in result.segments]):
+    for segment in result.segments:
         moved = segment.reanchored(state)
         residual = endpoint_residual(segment.chart.pattern.singular, moved.trajectory.start,
                                      segment.trajectory.end, moved.trajectory.controls)
         assert residual <= REANCHOR_FALLBACK_TOLERANCE
-        state = trajectory.zeta[np.searchsorted(trajectory.t, end)]
+        state = trajectory.zeta[np.searchsorted(trajectory.t, segment.t_end)]

@@ -80,10 +80,12 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
     times, states = [np.array([0.0])], [z[None, :]]
     for segment in plan.segments:
         if closed_loop:
-            # The state entering a segment must lie in its chart.
-            segment.chart.phi(segment.to_unit(z))
+            # The state entering a segment must lie in its chart (φ raises otherwise;
+            # re-anchoring maps it through φ itself).
             if reanchor:
                 segment = segment.reanchored(z)
+            else:
+                segment.chart.phi(segment.to_unit(z))
 
             def rhs(t: float, q: np.ndarray, seg=segment) -> np.ndarray:
                 try:

@@ -56,7 +56,7 @@ from .pattern import Pattern, validate_configuration
 from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, kr_trajectory
 from .segment import Segment, unit_commands, unit_effort
-from .sensitivity import chain_gain, segment_sensitivity
+from .sensitivity import closed_loop_gain
 from .solver import solve_minimal
 
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
@@ -96,7 +96,7 @@ class _Piece:
         self.trajectory = trajectory
         self.reason = reason
         self.method = method
-        self.gain = gain  # its closed-loop gain (sensitivity.chain_gain of its maps)
+        self.gain = gain  # its closed-loop gain (sensitivity.closed_loop_gain)
         self.margin = margin  # Segment.min_margin()[0] (it does not depend on time scaling)
         self.unit_effort = math.nan  # unit_effort(...), when it was needed for a ranking
 
@@ -264,8 +264,8 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     for trajectory, method in _single_segment(chart, p, q, mode, hitch_length, deadline):
         try:
             if not allow_fold:
-                _check_no_fold(chart, [trajectory], za)
-            margin = _check_margin(chart, [trajectory], floor)[0][0]
+                _check_no_fold(chart, trajectory, za)
+            margin = _check_margin(chart, trajectory, floor)
             gain = _check_gain(chart, trajectory)
         except UnreachableError as exc:
             reasons.append(str(exc))
@@ -350,27 +350,23 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
                            f'{chart.pattern}: {why}')
 
 
-def _check_margin(chart: Chart, trajectories: list[KRTrajectory], floor: float
-                  ) -> list[tuple[float, float, int]]:
-    """Raise UnreachableError when a path comes closer than ``floor`` to the chart boundary.
+def _check_margin(chart: Chart, trajectory: KRTrajectory, floor: float) -> float:
+    """Return a path's smallest chart margin; raise UnreachableError below ``floor``.
 
     The margin is checked on a grid and refined around its minimum
-    (:meth:`Segment.min_margin`). Returns each path's (margin, s, joint).
+    (:meth:`Segment.min_margin`).
     """
-    found = []
-    for trajectory in trajectories:
-        found.append(Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin())
-        margin = found[-1][0]
-        if not margin >= floor:
-            raise UnreachableError(f'the path in chart {chart.pattern} comes within margin '
-                                   f'{margin:.3g} of the chart boundary (at least {floor:.3g} '
-                                   'is needed for a well-conditioned closed loop)')
-    return found
+    margin = Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin()[0]
+    if not margin >= floor:
+        raise UnreachableError(f'the path in chart {chart.pattern} comes within margin '
+                               f'{margin:.3g} of the chart boundary (at least {floor:.3g} '
+                               'is needed for a well-conditioned closed loop)')
+    return margin
 
 
 def _check_gain(chart: Chart, trajectory: KRTrajectory) -> float:
     """Return a segment's closed-loop gain; raise UnreachableError above the bound."""
-    gain = chain_gain([segment_sensitivity(chart, trajectory)[1]])
+    gain = closed_loop_gain([(chart, trajectory)])
     if not gain <= MAX_CLOSED_LOOP_GAIN:
         raise UnreachableError(_gain_reason(gain, f'in chart {chart.pattern}'))
     return gain
@@ -383,11 +379,10 @@ def _gain_reason(gain: float, where: str) -> str:
             f'{1e-12 * MAX_CLOSED_LOOP_GAIN:g})')
 
 
-def _check_no_fold(chart: Chart, trajectories: list[KRTrajectory], za: np.ndarray) -> None:
+def _check_no_fold(chart: Chart, trajectory: KRTrajectory, za: np.ndarray) -> None:
     """Raise UnreachableError when a planned path folds a hitch (|θ_i − θ_{i−1}| ≥ π)."""
     s = np.linspace(0.0, 1.0, 257)
-    path = np.concatenate([chart.psi(t(s)) for t in trajectories])
-    if max_hitch(path, za) >= math.pi:
+    if max_hitch(chart.psi(trajectory(s)), za) >= math.pi:
         raise UnreachableError(f'the path in chart {chart.pattern} folds a hitch through '
                                f'+-pi (trailer against the body in front)')
 
