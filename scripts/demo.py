@@ -100,6 +100,22 @@ def draw(path: Path, configurations: list, crossings: list) -> None:
     fig.savefig(path, dpi=110)
 
 
+def request_plan(executor: SingleThreadedExecutor, client, timeout: float):
+    """Call ``~/plan``; repeat while the planner has no configuration yet (bounded).
+
+    This process may hear the simulator before the planner does.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        future = client.call_async(Trigger.Request())
+        spin_until(executor, future.done, max(1.0, deadline - time.monotonic()))
+        response = future.result()
+        if (response is None or response.success or 'NoConfiguration' not in response.message
+                or time.monotonic() > deadline):
+            return response
+        spin_until(executor, lambda: False, 0.2)
+
+
 def main() -> int:
     """Run the demo; return 0 when the goal is reached within 1e-3."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
@@ -143,9 +159,7 @@ def main() -> int:
             print('the nodes did not come up; logs in', _TMP, file=sys.stderr)
             return 1
         print('requesting Figure 1 through /demo/trailer_planner/plan ...', flush=True)
-        future = client.call_async(Trigger.Request())
-        spin_until(executor, future.done, 60)
-        response = future.result()
+        response = request_plan(executor, client, 60)
         if response is None or not response.success:
             print('~/plan failed:', None if response is None else response.message,
                   file=sys.stderr)
