@@ -109,6 +109,31 @@ def test_psi_inverts_phi(case):
     assert np.allclose(chart.phi(zeta[0]), again[0], atol=1e-14, rtol=1e-14)
 
 
+@pytest.mark.parametrize('case', [c for c in CASES if len(c[1]) <= 4], ids=case_id)
+def test_psi_feedback_is_psi_then_feedback_and_margins(case):
+    """The fused pass equals ψ, then the feedback and the margins at ψ(x), to rounding."""
+    branch, flags = case
+    rng = np.random.default_rng(11 + zlib.crc32(case_id(case).encode()))
+    chart = Chart(base_point(rng, branch, flags))
+    x = chart.phi(domain_points(rng, chart, spread=0.4))
+    x = np.concatenate([x, rng.normal(scale=2.0, size=(20, chart.dimension))])
+    zeta, nu, eta, mu, margins = chart.psi_feedback(x)
+    expected = chart.psi(x)
+    assert np.max(np.abs(zeta - expected)) <= 1e-12 * (1 + np.abs(expected).max())
+    assert np.max(np.abs(margins - chart.margins(expected))) <= 1e-12
+    # The feedback where it is well conditioned (the sample of the domain; the random
+    # KR points may land so near the boundary that rounding the hitch angles, which
+    # the fused pass does not do, moves the feedback by more than 1e-10).
+    inside = slice(0, x.shape[0] - 20)
+    for got, want in zip((nu, eta, mu), chart.feedback(expected[inside], check=False)):
+        assert np.all(np.abs(got[inside] - want) <= 1e-10 * (1 + np.abs(want)))
+    assert chart.psi_feedback(x, margins=False)[4] is None
+    overflowing = x[:2].copy()
+    overflowing[:, 0] = np.inf  # ξ passes through ψ unchanged
+    with pytest.raises(ConfigurationError, match='psi overflows'):
+        chart.psi_feedback(overflowing)
+
+
 def paper_two_trailer(zeta):
     """Evaluate the explicit two-trailer chart (two-trailer-transformation)."""
     xi1, xi2, t0, t1, t2 = zeta

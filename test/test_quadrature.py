@@ -52,6 +52,25 @@ def test_quadrature_matches_ode_integration(seed, n):
 
 
 @pytest.mark.parametrize('seed,n', CASES)
+def test_state_and_controls_match_separate_evaluation(seed, n):
+    """One Vandermonde matrix for x, u1, u2 = the separate evaluations, to rounding."""
+    flags, p, controls = random_case(seed, n)
+    traj = kr_trajectory(flags, p, controls)
+    ts = np.linspace(0.0, 1.0, 37)
+    x, u1, u2 = traj.state_and_controls(ts)
+    exact = traj(ts)
+    scale = max(1.0, float(np.max(np.abs(exact))))
+    assert np.max(np.abs(x - exact)) <= 1e-13 * scale
+    w1, w2 = controls.evaluate(ts)
+    assert np.max(np.abs(u1 - w1)) <= 1e-13 * max(1.0, float(np.max(np.abs(w1))))
+    assert np.max(np.abs(u2 - w2)) <= 1e-13 * max(1.0, float(np.max(np.abs(w2))))
+    with pytest.raises(ConfigurationError, match='one-dimensional'):
+        traj.state_and_controls(np.zeros((2, 2)))
+    with pytest.raises(ConfigurationError, match='finite'):
+        traj.state_and_controls(np.array([0.0, np.nan]))
+
+
+@pytest.mark.parametrize('seed,n', CASES)
 def test_jacobians_match_central_differences(seed, n):
     """Forward-mode Jacobians of x(1) and x(t_k) = central differences."""
     flags, p, controls = random_case(100 + seed, n)

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import functools
 import math
 import time
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -114,6 +114,19 @@ class ChartFunctions:
     def psi_raw(self, x: Sequence, sheets: Sequence[int], trig: object) -> tuple:
         """Evaluate the inverse chart with the math or numpy module ``trig``."""
         return self._psi(x, sheets, trig)  # type: ignore[operator]
+
+    def psi_levels(self) -> Callable[..., tuple]:
+        """Return the compiled ψ that also returns the feedback levels and atoms (lazily).
+
+        See :func:`_compile_psi` (``with_levels``) for the layout of its result.
+        """
+        if 'psi_levels' not in self._lazy:
+            n = self.trailers
+            flat = self._outputs[n + 1:]
+            levels = [tuple(flat[3 * i:3 * i + 3]) for i in range(n + 1)]
+            self._lazy['psi_levels'] = _compile_psi(self._graph, self.pattern, levels,
+                                                    with_levels=True)
+        return self._lazy['psi_levels']
 
     def theta_derivatives(self) -> object:
         """Return the compiled ∂/∂θ_j, j = 0..n, of x3..x_{n+3} and of ν_n, η_n, μ_n (lazily).
@@ -253,12 +266,19 @@ chart_functions.cache_clear = _chart_functions.cache_clear  # type: ignore[attr-
 chart_functions.cache_info = _chart_functions.cache_info  # type: ignore[attr-defined]
 
 
-def _compile_psi(graph: Graph, pattern: Pattern, levels: list[tuple[int, int, int]]) -> object:
+def _compile_psi(graph: Graph, pattern: Pattern, levels: list[tuple[int, int, int]],
+                 with_levels: bool = False) -> object:
     """Generate ψ = φ⁻¹: θ0 from x3, then θ_i from x_{i+3} given θ0..θ_{i−1}.
 
     Regular joint: tan(θ_i − θ_{i−1}) = (μ_{i−1} x_{i+3} − η_{i−1}) / ν_{i−1}.
     Singular joint: with β = arctan(η_{i−1}/ν_{i−1}) and ω = θ_i − θ_{i−1} + β,
     cot ω = x_{i+3} (ν² + η²) / (μ ν) − η / ν, ω on the sheet (mπ, mπ + π).
+
+    The solve already evaluates the feedback levels 0..n − 1 (each angle needs the one
+    below it). With ``with_levels`` the function also finishes level n and returns,
+    after ζ, the 3 (n + 1) values ν_0, η_0, μ_0, …, ν_n, η_n, μ_n and the atoms S0, C0,
+    s_1..s_n, c_1..c_n (in :func:`_atom_names` order): ψ, the feedback and the margins
+    of KR points in one pass, without evaluating φ's graph a second time.
     """
     n = pattern.trailers
     level_of = {}
@@ -292,10 +312,16 @@ def _compile_psi(graph: Graph, pattern: Pattern, levels: list[tuple[int, int, in
         names[graph.atom(f's{i}')] = f's{i}'
         names[graph.atom(f'c{i}')] = f'c{i}'
     thetas = ', '.join(f'th{i}' for i in range(n + 1))
+    extra = ''
+    if with_levels:
+        flat = [v for level in levels for v in level]
+        lines += emit_assignments(graph, reachable(graph, flat), names)
+        atoms = [names[graph.atom(a)] for a in _atom_names(n)]
+        extra = ', ' + ', '.join([names[v] for v in flat] + atoms)
     if pattern.branch == 'tan':
-        lines.append(f'    return (x[0], x[1], {thetas})')
+        lines.append(f'    return (x[0], x[1], {thetas}{extra})')
     else:
-        lines.append(f'    return (x[1], x[0], {thetas})')
+        lines.append(f'    return (x[1], x[0], {thetas}{extra})')
     return compile_source('\n'.join(lines) + '\n', 'psi')
 
 
@@ -448,8 +474,11 @@ class Chart:
         return sheets
 
     def _margins_from(self, z: np.ndarray, atoms: list, values: tuple) -> np.ndarray:
+        return self._margins_of_levels(atoms, values[self.trailers + 1:])
+
+    def _margins_of_levels(self, atoms: Sequence, levels: Sequence) -> np.ndarray:
+        """Margins from the atoms and the feedback levels ν_0, η_0, μ_0, …, ν_n, η_n, μ_n."""
         n = self.trailers
-        levels = values[n + 1:]
         raw = [atoms[1] if self.pattern.branch == 'tan' else atoms[0]]
         for i in range(1, n + 1):
             if self.pattern.singular[i - 1]:
@@ -659,6 +688,51 @@ class Chart:
             raise ConfigurationError('KR coordinates too large: psi overflows to a non-finite '
                                      'configuration')
         return zeta
+
+    def psi_feedback(self, x: np.ndarray, margins: bool = True
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                np.ndarray | None]:
+        """Evaluate ψ, the feedback and the margins at a batch of KR points in one pass.
+
+        The fast path of the planner's checks along a path: the inverse chart's angle
+        solves already evaluate the feedback levels below the car, so finishing the top
+        level there costs much less than :meth:`psi` followed by :meth:`feedback`.
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (m, n + 3)
+            Finite KR points (not checked).
+        margins : bool
+            Whether to compute the margins (else None is returned for them).
+
+        Returns
+        -------
+        zeta : numpy.ndarray, shape (m, n + 3)
+            ψ(x) on this chart's sheets.
+        nu, eta, mu : numpy.ndarray, shape (m,)
+            The feedback ν_n, η_n, μ_n at ζ (infinite or NaN on the boundary).
+        margins : numpy.ndarray, shape (m, n + 1)
+            As :meth:`margins` of ζ.
+
+        Raises
+        ------
+        ConfigurationError
+            ψ overflows to a non-finite configuration.
+        """
+        n, dim = self.trailers, self.dimension
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+            out = self.functions.psi_levels()([x[:, k] for k in range(dim)], self.sheets,
+                                              _MathArrays)
+            zeta = np.stack(np.broadcast_arrays(*out[:dim]), axis=-1)
+            if not all_finite(zeta):
+                raise ConfigurationError('KR coordinates too large: psi overflows to a '
+                                         'non-finite configuration')
+            levels = out[dim:dim + 3 * (n + 1)]
+            values = self._margins_of_levels(out[dim + 3 * (n + 1):], levels) \
+                if margins else None
+            shape = zeta.shape[:-1]
+            nu, eta, mu = (np.broadcast_to(v, shape) * 1.0 for v in levels[-3:])
+        return zeta, nu, eta, mu, values
 
     def _psi_array(self, xs: np.ndarray) -> np.ndarray:
         cols = [xs[..., k] for k in range(self.dimension)]

@@ -251,17 +251,35 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
                       allow_fold: bool) -> _Piece:
     """Return the best candidate segment from p to q that passes every check.
 
-    The checks run cheapest first on every candidate: no fold (unless allowed), the
-    refined margin ≥ ``floor``, the closed-loop gain ≤ :data:`MAX_CLOSED_LOOP_GAIN`.
-    When a quadratic's two roots (or several Newton seeds) both pass, the documented
-    rule keeps the one of least effort (adaptive rule to 1e-8 relative, kept for the
-    plan's summary; a grid estimate is no use here: on 125 such pairs it was off by up
-    to 100 times and ranked 59 of them wrongly). Raises UnreachableError with the first
-    candidate's reason when none passes.
+    The checks, cheapest first: no fold (unless allowed), the refined margin ≥
+    ``floor``, the closed-loop gain ≤ :data:`MAX_CLOSED_LOOP_GAIN`. When there are
+    several candidates (a quadratic's two roots, several Newton seeds) the documented
+    rule keeps the one of least effort among those that pass: the candidates are
+    ranked by effort (adaptive rule to 1e-8 relative, kept for the plan's summary; a
+    grid estimate is no use here: on 125 such pairs it was off by up to 100 times and
+    ranked 59 of them wrongly) and checked in that order until one passes. Raises
+    UnreachableError with the least-effort candidate's reason when none passes.
     """
+    candidates = _single_segment(chart, p, q, mode, hitch_length, deadline)
+    # Several candidates: rank them by effort first, so that the checks below stop at
+    # the first (least-effort) candidate that passes them all; that candidate is the
+    # least-effort one among those that pass, as if every candidate were checked.
+    efforts = [math.nan] * len(candidates)
+    if len(candidates) > 1:
+        efforts = [unit_effort(chart, trajectory, hitch_length)
+                   for trajectory, _ in candidates]
+        if not any(np.isfinite(efforts)):
+            raise UnreachableError(f'every minimal solution in chart {chart.pattern} has '
+                                   'commands that overflow')
+    order = sorted(range(len(candidates)),
+                   key=lambda k: efforts[k] if np.isfinite(efforts[k]) else math.inf)
     reasons: list[str] = []
-    passed: list[_Piece] = []
-    for trajectory, method in _single_segment(chart, p, q, mode, hitch_length, deadline):
+    for k in order:
+        trajectory, method = candidates[k]
+        if len(candidates) > 1 and not np.isfinite(efforts[k]):
+            reasons.append(f'the commands of a minimal solution in chart {chart.pattern} '
+                           'overflow')
+            continue
         try:
             if not allow_fold:
                 _check_no_fold(chart, trajectory, za)
@@ -270,18 +288,10 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
         except UnreachableError as exc:
             reasons.append(str(exc))
             continue
-        passed.append(_Piece(chart, trajectory, '', method, gain, margin))
-    if not passed:
-        raise UnreachableError(reasons[0])
-    if len(passed) == 1:
-        return passed[0]
-    for piece in passed:
-        piece.unit_effort = unit_effort(chart, piece.trajectory, hitch_length)
-    finite = [piece for piece in passed if np.isfinite(piece.unit_effort)]
-    if not finite:
-        raise UnreachableError(f'every minimal solution in chart {chart.pattern} has '
-                               'commands that overflow')
-    return min(finite, key=lambda piece: piece.unit_effort)
+        piece = _Piece(chart, trajectory, '', method, gain, margin)
+        piece.unit_effort = efforts[k]
+        return piece
+    raise UnreachableError(reasons[0])
 
 
 def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:

@@ -570,6 +570,37 @@ class KRTrajectory:
         _finite((x,), 'the trajectory x(t)')
         return x
 
+    def state_and_controls(self, t: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Evaluate x(t), u1(t) and u2(t) together for times t of shape (m,).
+
+        One Chebyshev–Vandermonde matrix serves all of them (faster than
+        ``self(t)`` and :meth:`PolynomialControls.evaluate` apart, equal to rounding).
+
+        Returns
+        -------
+        x : numpy.ndarray, shape (m, N)
+        u1, u2 : numpy.ndarray, shape (m,)
+
+        Raises
+        ------
+        ConfigurationError
+            Non-numeric, non-finite or not one-dimensional ``t``, or values that overflow.
+        """
+        times = _times(t)
+        if times.ndim != 1:
+            raise ConfigurationError(f'times t must be one-dimensional, got shape '
+                                     f'{times.shape}')
+        u1, u2 = self.controls.u1, self.controls.u2
+        width = max(self.coefficients.shape[1], u1.size, u2.size)
+        with np.errstate(over='ignore', invalid='ignore'):
+            vander = cheb.chebvander(2.0 * times - 1.0, width - 1)
+            x = vander[:, :self.coefficients.shape[1]] @ self.coefficients.T
+            v1 = vander[:, :u1.size] @ u1
+            v2 = vander[:, :u2.size] @ u2
+        _finite((x, v1, v2), 'the trajectory x(t) or the controls u1(t), u2(t)')
+        return x, v1, v2
+
     def derivative(self, t: np.ndarray) -> np.ndarray:
         """Evaluate x'(t) (derivative of the polynomials), shape (..., N)."""
         times = _times(t)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 import functools
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -145,11 +146,36 @@ def unit_commands(chart: Chart, trajectory: KRTrajectory, s: np.ndarray
     v1, v2 : numpy.ndarray, shape (m,)
         Inverse feedback v1 = ν̂ u1 + η̂ u2, v2 = μ̂ u2 (per unit normalised time).
     """
-    x = trajectory(s)
-    zeta = chart.psi(x)
-    u1, u2 = trajectory.controls.evaluate(s)
-    v1, v2 = chart.commands(zeta, u1, u2, check=False)
+    zeta, v1, v2, _ = unit_commands_and_margins(chart, trajectory, s, margins=False)
     return zeta, v1, v2
+
+
+def unit_commands_and_margins(chart: Chart, trajectory: KRTrajectory, s: np.ndarray,
+                              margins: bool = True
+                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+    """Evaluate :func:`unit_commands` and the chart margins along a path in one pass.
+
+    Returns
+    -------
+    zeta : numpy.ndarray, shape (m, n + 3)
+    v1, v2 : numpy.ndarray, shape (m,)
+        Infinite or NaN where the path meets the chart's boundary.
+    margins : numpy.ndarray, shape (m, n + 1), or None
+        :meth:`.chart.Chart.margins` of ζ (None unless ``margins``).
+
+    Raises
+    ------
+    ConfigurationError
+        Malformed or non-finite ``s``, or a path that overflows.
+    """
+    x, u1, u2 = trajectory.state_and_controls(np.reshape(s, -1))
+    zeta, nu, eta, mu, values = chart.psi_feedback(x, margins)
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        v2 = u2 / mu
+        v1 = (u1 - eta * v2) / nu
+    shape = np.shape(s)
+    return (zeta.reshape(shape + (chart.dimension,)), v1.reshape(shape), v2.reshape(shape),
+            None if values is None else values.reshape(shape + (chart.trailers + 1,)))
 
 
 def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.0,
@@ -390,14 +416,16 @@ class Segment:
         joint : int
         """
         s = np.linspace(0.0, 1.0, samples)
-        margins = self.chart.margins(self.chart.psi(self.trajectory(s)))
+        margins = self.chart.psi_feedback(self.trajectory(s))[4]
+        assert margins is not None
         flat = int(np.argmin(margins))
         k, joint = divmod(flat, margins.shape[1])
         best_s, best = float(s[k]), float(margins[k, joint])
         width = 1.0 / (samples - 1)
         for _ in range(2):
             grid = np.clip(np.linspace(best_s - width, best_s + width, 65), 0.0, 1.0)
-            local = self.chart.margins(self.chart.psi(self.trajectory(grid)))
+            local = self.chart.psi_feedback(self.trajectory(grid))[4]
+            assert local is not None
             flat = int(np.argmin(local))
             k, joint_k = divmod(flat, local.shape[1])
             if local[k, joint_k] < best:
@@ -436,13 +464,16 @@ class Segment:
         # Vectorised Illinois (modified regula falsi) on all brackets at once.
         for _ in range(60):
             mid = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-            mid = np.where((mid <= lo) | (mid >= hi), 0.5 * (lo + hi), mid)
+            # lo is the kept end, hi the newest iterate: either may be the larger.
+            left, right = np.minimum(lo, hi), np.maximum(lo, hi)
+            mid = np.where((mid <= left) | (mid >= right) | ~np.isfinite(mid),
+                           0.5 * (lo + hi), mid)
             g_mid = cosines(mid)[rows, joints]
             same = np.sign(g_mid) == np.sign(g_hi)
             lo = np.where(same, lo, hi)
             g_lo = np.where(same, 0.5 * g_lo, g_hi)
             hi, g_hi = mid, g_mid
-            if np.all(np.abs(hi - lo) < 1e-13) or np.all(g_mid == 0.0):
+            if np.all((np.abs(hi - lo) < 1e-13) | (np.abs(g_mid) <= 1e-15)):
                 break
         out = [(int(j) + 1, self.t_start + float(t) * self.duration)
                for j, t in zip(joints, hi)]
