@@ -125,6 +125,25 @@ def test_path_and_trajectory(fake_plan):
     assert np.allclose(point.velocities, expected)
 
 
+def test_builders_share_samples_and_can_be_interrupted(fake_plan):
+    samples = cv.plan_samples(fake_plan, 1e6)
+    path = cv.path_from_plan(fake_plan, 0, 'map', samples=samples)
+    trajectory = cv.trajectory_from_plan(fake_plan, 0, 'map', samples=samples)
+    assert len(path.poses) == len(trajectory.points) == len(samples.t) > cv.INTERRUPT_CHUNK
+    assert path.poses[7].pose.position.y == pytest.approx(samples.configuration[7][1])
+    asked = []
+
+    def after_first_chunk() -> bool:
+        asked.append(True)
+        return len(asked) > 1
+
+    assert cv.path_from_plan(fake_plan, 0, 'map', samples=samples,
+                             interrupt=after_first_chunk) is None
+    assert len(asked) == 2
+    assert cv.trajectory_from_plan(fake_plan, 0, 'map', samples=samples,
+                                   interrupt=lambda: True) is None
+
+
 def test_long_plans_are_subsampled(fake_plan):
     path = cv.path_from_plan(fake_plan, 0, 'map', rate_hz=1e6)
     assert len(path.poses) <= cv.MAX_SAMPLES

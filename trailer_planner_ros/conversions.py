@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any, Iterable, Optional
+from typing import Any, Callable, Iterable, Optional
 
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -33,9 +33,11 @@ from .core import ConfigurationError, velocity
 __all__ = [
     'configuration_names', 'configuration_from_joint_state', 'offsets_from_joint_state',
     'joint_state_from_configuration', 'twist_from_commands', 'commands_from_twist',
-    'time_to_ns', 'ns_to_time', 'path_from_plan', 'trajectory_from_plan', 'body_positions',
+    'time_to_ns', 'ns_to_time', 'path_from_plan', 'trajectory_from_plan', 'plan_samples',
+    'body_positions',
     'markers_for', 'plan_path_xy', 'diagnostic_array', 'plan_summary', 'plan_response_json',
-    'error_json', 'cancel_json', 'reset_json', 'BASE_FRAME', 'MAX_SAMPLES',
+    'error_json', 'cancel_json', 'reset_json', 'BASE_FRAME', 'MAX_SAMPLES', 'VISUAL_RATE',
+    'INTERRUPT_CHUNK',
 ]
 
 #: Frame of the car, used in cmd_vel headers.
@@ -180,7 +182,8 @@ def _yaw_quaternion(yaw: float) -> Quaternion:
     return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
 
 
-def _sample(plan: Any, rate_hz: float, max_samples: int = MAX_SAMPLES) -> Any:
+def plan_samples(plan: Any, rate_hz: float, max_samples: int = MAX_SAMPLES) -> Any:
+    """Sample a plan for its messages: at ``rate_hz``, reduced to ``max_samples``."""
     duration = float(plan.duration)
     rate = float(rate_hz)
     if duration > 0.0:
@@ -188,8 +191,15 @@ def _sample(plan: Any, rate_hz: float, max_samples: int = MAX_SAMPLES) -> Any:
     return plan.sample(rate)
 
 
-def path_from_plan(plan: Any, stamp_ns: int, frame_id: str,
-                   rate_hz: float = 20.0) -> Path:
+#: Sampling rate (Hz) of planned_path and planned_trajectory (before MAX_SAMPLES).
+VISUAL_RATE = 20.0
+#: Poses or points built between two calls of a builder's ``interrupt``.
+INTERRUPT_CHUNK = 100
+
+
+def path_from_plan(plan: Any, stamp_ns: int, frame_id: str, rate_hz: float = VISUAL_RATE,
+                   samples: Any = None,
+                   interrupt: Optional[Callable[[], bool]] = None) -> Optional[Path]:
     """Build the nav_msgs/Path of the last trailer's axle midpoint along a plan.
 
     Parameters
@@ -201,42 +211,70 @@ def path_from_plan(plan: Any, stamp_ns: int, frame_id: str,
     frame_id : str
     rate_hz : float
         Sampling rate (reduced so that at most :data:`MAX_SAMPLES` poses are sent).
+    samples : PlanSamples, optional
+        ``plan_samples(plan, rate_hz)`` when already computed (shared with
+        :func:`trajectory_from_plan`).
+    interrupt : callable, optional
+        Asked every :data:`INTERRUPT_CHUNK` poses; when it returns True the path is
+        abandoned and None returned (a long plan takes tens of milliseconds to convert,
+        and a newer plan replaces it anyway).
     """
-    samples = _sample(plan, rate_hz)
+    if samples is None:
+        samples = plan_samples(plan, rate_hz)
     msg = Path()
     msg.header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
+    zeta = np.asarray(samples.configuration, dtype=float)
+    stamps = stamp_ns + np.round(np.asarray(samples.t, dtype=float) * 1e9).astype(np.int64)
+    half_yaw = 0.5 * zeta[:, 2]
+    rows = zip(stamps.tolist(), zeta[:, 0].tolist(), zeta[:, 1].tolist(),
+               np.sin(half_yaw).tolist(), np.cos(half_yaw).tolist())
     poses = []
-    for t, z in zip(np.asarray(samples.t), np.asarray(samples.configuration)):
+    for k, (ns, x, y, qz, qw) in enumerate(rows):
+        if interrupt is not None and k % INTERRUPT_CHUNK == 0 and interrupt():
+            return None
+        # Field by field: much faster than building Header, Point and Quaternion.
         pose = PoseStamped()
-        pose.header = Header(stamp=ns_to_time(stamp_ns + int(round(float(t) * 1e9))),
-                             frame_id=frame_id)
-        pose.pose.position = Point(x=float(z[0]), y=float(z[1]), z=0.0)
-        pose.pose.orientation = _yaw_quaternion(float(z[2]))
+        header = pose.header
+        header.stamp.sec, header.stamp.nanosec = divmod(max(0, ns), 1_000_000_000)
+        header.frame_id = frame_id
+        position, orientation = pose.pose.position, pose.pose.orientation
+        position.x, position.y = x, y
+        orientation.z, orientation.w = qz, qw
         poses.append(pose)
     msg.poses = poses
     return msg
 
 
 def trajectory_from_plan(plan: Any, stamp_ns: int, frame_id: str,
-                         rate_hz: float = 20.0) -> JointTrajectory:
+                         rate_hz: float = VISUAL_RATE,
+                         samples: Any = None,
+                         interrupt: Optional[Callable[[], bool]] = None
+                         ) -> Optional[JointTrajectory]:
     """Build the trajectory_msgs/JointTrajectory of a plan.
 
     Positions are the configuration, velocities its derivative from the model
-    (``velocity(zeta, v1, v2, L)``), ``time_from_start`` the plan time.
+    (``velocity(zeta, v1, v2, L)``), ``time_from_start`` the plan time. ``samples``
+    and ``interrupt`` as in :func:`path_from_plan`.
     """
-    samples = _sample(plan, rate_hz)
+    if samples is None:
+        samples = plan_samples(plan, rate_hz)
     zeta = np.asarray(samples.configuration, dtype=float)
     rates = velocity(zeta, np.asarray(samples.v1, dtype=float),
                      np.asarray(samples.v2, dtype=float), float(plan.hitch_length))
     msg = JointTrajectory()
     msg.header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
     msg.joint_names = configuration_names(zeta.shape[1] - 3)
+    offsets = np.maximum(0, np.round(np.asarray(samples.t, dtype=float) * 1e9)
+                         ).astype(np.int64).tolist()
     points = []
-    for t, z, r in zip(np.asarray(samples.t), zeta, rates):
+    for k, (ns, z, r) in enumerate(zip(offsets, zeta.tolist(), rates.tolist())):
+        if interrupt is not None and k % INTERRUPT_CHUNK == 0 and interrupt():
+            return None
         point = JointTrajectoryPoint()
-        point.positions = [float(v) for v in z]
-        point.velocities = [float(v) for v in r]
-        point.time_from_start = _duration(float(t))
+        point.positions = z
+        point.velocities = r
+        since = point.time_from_start
+        since.sec, since.nanosec = divmod(ns, 1_000_000_000)
         points.append(point)
     msg.points = points
     return msg
@@ -282,7 +320,7 @@ def plan_path_xy(plan: Any) -> np.ndarray:
     numpy.ndarray, shape (k, 2)
         (x, y) in m, at most 1000 points (20 Hz for plans up to 50 s).
     """
-    samples = _sample(plan, 20.0, 1000)
+    samples = plan_samples(plan, 20.0, 1000)
     return np.asarray(samples.configuration, dtype=float)[:, :2]
 
 

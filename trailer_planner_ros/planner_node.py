@@ -392,12 +392,25 @@ class TrailerPlannerNode(Node):
             meas = self._latest
             self._publish_markers(None if meas is None else meas.zeta)
             # Long plans take tens of ms to convert: a planning request that arrives
-            # meanwhile goes first (its plan replaces these messages anyway).
-            if self._jobs.empty():
-                self._path_pub.publish(conversions.path_from_plan(plan, stamp, frame))
-            if self._jobs.empty():
-                self._trajectory_pub.publish(
-                    conversions.trajectory_from_plan(plan, stamp, frame))
+            # meanwhile interrupts the conversion and goes first (its plan replaces
+            # these messages anyway, and queues its own).
+
+            def superseded() -> bool:
+                return not self._jobs.empty()
+
+            if superseded():
+                return
+            samples = conversions.plan_samples(plan, conversions.VISUAL_RATE)
+            path = conversions.path_from_plan(plan, stamp, frame, samples=samples,
+                                              interrupt=superseded)
+            if path is None:
+                return
+            self._path_pub.publish(path)
+            trajectory = conversions.trajectory_from_plan(plan, stamp, frame,
+                                                          samples=samples,
+                                                          interrupt=superseded)
+            if trajectory is not None:
+                self._trajectory_pub.publish(trajectory)
         except Exception as exc:  # visualisation must never stop execution
             self.get_logger().error(f'publishing the plan failed: {exc!r}')
 
