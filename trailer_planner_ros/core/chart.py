@@ -388,16 +388,18 @@ class Chart:
         self.base = p.copy()
         self.base.setflags(write=False)
         self.functions = chart_functions(pattern)
-        # Sheet index of every angle, read off the base point.
-        self.sheets = tuple(int(v) for v in self._sheet_indices(p))
+        # Sheet index of every angle, read off the base point (φ's graph evaluated
+        # once there for the sheets, the margins and the overflow check).
+        values = self._evaluate(p)
+        self.sheets = tuple(int(v) for v in self._sheet_indices(p, values))
         self._parity = np.array([(-1.0) ** m for m in self.sheets])
-        margins = self.margins(p)
+        margins = self._margins_from(p, self._atoms(p), values)
         worst = int(np.argmin(margins))
         if not margins[worst] > 0.0:
             raise ChartDomainError(
                 f'base point lies on the boundary of its own chart {pattern} at '
                 f'{_joint_name(worst)} (margin {margins[worst]:.3g})', joint=worst)
-        if not all(math.isfinite(float(v)) for v in self._evaluate(p)):
+        if not all(math.isfinite(float(v)) for v in values):
             raise ChartDomainError(
                 f'base point lies numerically on the boundary of its own chart {pattern} at '
                 f'{_joint_name(worst)} (margin {margins[worst]:.3g}: its KR coordinates or '
@@ -452,14 +454,16 @@ class Chart:
                 return tuple(float(np.asarray(v).reshape(-1)[0])
                              for v in self._evaluate(z[None, :]))
 
-    def _sheet_indices(self, p: np.ndarray) -> list[int]:
-        """Return the sheet index of θ0 and of every joint at the base point p."""
+    def _sheet_indices(self, p: np.ndarray, values: tuple) -> list[int]:
+        """Return the sheet index of θ0 and of every joint at the base point p.
+
+        ``values`` is ``self._evaluate(p)``.
+        """
         theta = p[2:]
         if self.pattern.branch == 'tan':
             sheets = [math.floor(theta[0] / math.pi + 0.5)]
         else:
             sheets = [math.floor(theta[0] / math.pi)]
-        values = self._evaluate(p)
         n = self.trailers
         levels = values[n + 1:]
         for i in range(1, n + 1):
