@@ -144,6 +144,22 @@ def test_builders_share_samples_and_can_be_interrupted(fake_plan):
                                    interrupt=lambda: True) is None
 
 
+@pytest.mark.parametrize('count', [5, cv.MARKER_PATH_POINTS, cv.MARKER_PATH_POINTS + 1, 4001])
+def test_path_marker_from_shared_samples(fake_plan, count):
+    samples = cv.plan_samples(fake_plan, (count - 1) / fake_plan.duration, max_samples=count)
+    assert len(samples.t) == count
+    markers = cv.markers_for(None, 1.0, 'map', 0, fake_plan, None, samples=samples).markers
+    points = [m for m in markers if m.ns == 'path'][0].points
+    assert len(points) <= cv.MARKER_PATH_POINTS
+    if count <= cv.MARKER_PATH_POINTS:
+        assert len(points) == count
+    else:
+        assert len(points) > cv.MARKER_PATH_POINTS // 2
+    first, last = samples.configuration[0], samples.configuration[-1]
+    assert (points[0].x, points[0].y) == pytest.approx((first[0], first[1]))
+    assert (points[-1].x, points[-1].y) == pytest.approx((last[0], last[1]))
+
+
 def test_long_plans_are_subsampled(fake_plan):
     path = cv.path_from_plan(fake_plan, 0, 'map', rate_hz=1e6)
     assert len(path.poses) <= cv.MAX_SAMPLES

@@ -37,7 +37,7 @@ __all__ = [
     'body_positions',
     'markers_for', 'plan_path_xy', 'diagnostic_array', 'plan_summary', 'plan_response_json',
     'error_json', 'cancel_json', 'reset_json', 'BASE_FRAME', 'MAX_SAMPLES', 'VISUAL_RATE',
-    'INTERRUPT_CHUNK',
+    'INTERRUPT_CHUNK', 'MARKER_PATH_POINTS',
 ]
 
 #: Frame of the car, used in cmd_vel headers.
@@ -193,6 +193,8 @@ def plan_samples(plan: Any, rate_hz: float, max_samples: int = MAX_SAMPLES) -> A
 
 #: Sampling rate (Hz) of planned_path and planned_trajectory (before MAX_SAMPLES).
 VISUAL_RATE = 20.0
+#: Most points of the path marker.
+MARKER_PATH_POINTS = 1000
 #: Poses or points built between two calls of a builder's ``interrupt``.
 INTERRUPT_CHUNK = 100
 
@@ -320,16 +322,19 @@ def plan_path_xy(plan: Any) -> np.ndarray:
     numpy.ndarray, shape (k, 2)
         (x, y) in m, at most 1000 points (20 Hz for plans up to 50 s).
     """
-    samples = plan_samples(plan, 20.0, 1000)
+    samples = plan_samples(plan, VISUAL_RATE, MARKER_PATH_POINTS)
     return np.asarray(samples.configuration, dtype=float)[:, :2]
 
 
 def markers_for(zeta: Optional[ArrayLike], hitch_length: float, frame_id: str,
-                stamp_ns: int, plan: Any = None,
-                goal: Optional[ArrayLike] = None) -> MarkerArray:
+                stamp_ns: int, plan: Any = None, goal: Optional[ArrayLike] = None,
+                samples: Any = None) -> MarkerArray:
     """Build RViz markers: bodies and hitches at ``zeta``, the plan's path, the goal.
 
     Any of ``zeta``, ``plan`` and ``goal`` may be ``None``; their markers are left out.
+    ``samples`` (optional) is ``plan_samples(plan, ...)`` when already computed: the
+    path marker takes every k-th of them (at most :data:`MARKER_PATH_POINTS`, the
+    last one included) instead of sampling the plan again.
     """
     header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
     array = MarkerArray()
@@ -349,7 +354,12 @@ def markers_for(zeta: Optional[ArrayLike], hitch_length: float, frame_id: str,
             hitches.points.append(Point(x=float(b[0]), y=float(b[1]), z=0.1 * hitch_length))
         items.append(hitches)
     if plan is not None:
-        xy = plan_path_xy(plan)
+        if samples is None:
+            xy = plan_path_xy(plan)
+        else:
+            xy = np.asarray(samples.configuration, dtype=float)[:, :2]
+            stride = -(-(len(xy) - 1) // (MARKER_PATH_POINTS - 1))
+            xy = np.concatenate([xy[:-1:stride], xy[-1:]]) if stride > 1 else xy
         path = Marker(header=header, ns='path', id=0, type=Marker.LINE_STRIP,
                       action=Marker.ADD)
         path.scale.x = 0.03 * hitch_length

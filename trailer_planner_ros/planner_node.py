@@ -387,13 +387,10 @@ class TrailerPlannerNode(Node):
                 return
             plan, goal, stamp = pending
             frame = str(self._values['frame_id'])
-            self._static_markers = list(conversions.markers_for(
-                None, float(self._values['hitch_length']), frame, stamp, plan, goal).markers)
-            meas = self._latest
-            self._publish_markers(None if meas is None else meas.zeta)
             # Long plans take tens of ms to convert: a planning request that arrives
             # meanwhile interrupts the conversion and goes first (its plan replaces
-            # these messages anyway, and queues its own).
+            # these messages anyway, and queues its own). The three messages share
+            # one sampling of the plan.
 
             def superseded() -> bool:
                 return not self._jobs.empty()
@@ -401,6 +398,13 @@ class TrailerPlannerNode(Node):
             if superseded():
                 return
             samples = conversions.plan_samples(plan, conversions.VISUAL_RATE)
+            if superseded():
+                return
+            self._static_markers = list(conversions.markers_for(
+                None, float(self._values['hitch_length']), frame, stamp, plan, goal,
+                samples=samples).markers)
+            meas = self._latest
+            self._publish_markers(None if meas is None else meas.zeta)
             path = conversions.path_from_plan(plan, stamp, frame, samples=samples,
                                               interrupt=superseded)
             if path is None:
