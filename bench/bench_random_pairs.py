@@ -1,7 +1,7 @@
 """The 500 seeded random start/goal pairs of issue 3, planned and executed in closed loop.
 
 Run: ``python bench/bench_random_pairs.py [--pairs 500] [--jobs 2] [--mode gentle]
-[--time-limit 30] [--out bench/results/random_pairs]``.
+[--time-limit 10] [--retry-limit 60] [--out bench/results/random_pairs]``.
 
 Pairs as in ``bench_planner.random_case``: n = 1..5 in turn, ξ in [−1, 1]², θ0 in
 [−1, 1], hitch angles in [−2, 2], every fourth pair with one joint exactly on the
@@ -13,8 +13,13 @@ distribution (max over coordinates), segment counts, the smallest chart margin a
 planning CPU time. A plan that misses the bound is executed once more as a reference,
 with rtol = atol = 1e-13 and steps of at most 1 ms: where that run reaches the goal, the
 miss is the integrator's (its error estimate underrates the closed loop's sensitivity near
-a chart boundary), not the plan's. Writes ``<out>.md`` (table) and ``<out>.json`` (every
-pair).
+a chart boundary), not the plan's. With ``--retry-limit S`` every pair of at most
+``--retry-trailers`` trailers that was not planned is planned once more with a time limit
+of S seconds (and ``--retry-charts`` charts), reported in its own column: the failures at
+n ≤ 3 are searches that ran out of time, while at n = 4 two pairs tried with 120 s and 64
+charts still failed (which is why n ≥ 4 is not retried by default). Writes ``<out>.md``
+(table) and ``<out>.json`` (every pair; a retried pair keeps its first record and adds
+``retry``).
 """
 
 from __future__ import annotations
@@ -55,7 +60,7 @@ def pairs(count: int) -> list:
     return out
 
 
-def run_pair(case: tuple, mode: str, time_limit: float) -> dict:
+def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int = 8) -> dict:
     """Plan and execute one pair; return its record."""
     warnings.filterwarnings('ignore')
     index, n, singular, start, goal = case
@@ -63,7 +68,8 @@ def run_pair(case: tuple, mode: str, time_limit: float) -> dict:
                     'goal': goal}
     began = time.process_time()
     try:
-        result = plan(start, goal, mode=mode, duration=1.0, time_limit=time_limit)
+        result = plan(start, goal, mode=mode, duration=1.0, time_limit=time_limit,
+                      max_charts=max_charts)
     except TrailerPlannerError as exc:
         record.update(planned=False, error=type(exc).__name__, reason=str(exc)[:300],
                       cpu_s=time.process_time() - began)
@@ -105,8 +111,9 @@ def table(records: list, mode: str, jobs: int, elapsed: float, header: str = '')
         '',
         '| n | pairs | planned | final error ≤ 1e-7 | of the others, ≤ 1e-7 in the reference '
         'run | final error (median, p95, max) | segments (median, max) '
-        '| min margin (min, median) | CPU s (median, p95, max) | failures |',
-        '|---|---|---|---|---|---|---|---|---|---|',
+        '| min margin (min, median) | CPU s (median, p95, max) | failures '
+        '| retried: planned, ≤ 1e-7 (CPU s max) |',
+        '|---|---|---|---|---|---|---|---|---|---|---|',
     ]
     for n in range(1, MAX_TRAILERS + 1):
         rows = [r for r in records if r['n'] == n]
@@ -127,7 +134,8 @@ def table(records: list, mode: str, jobs: int, elapsed: float, header: str = '')
             + (f'{int(np.median(segments))}, {max(segments)}' if segments else '–') + ' | '
             + (f'{min(margins):.3g}, {np.median(margins):.3g}' if margins else '–') + ' | '
             + _quantiles([r['cpu_s'] for r in rows]) + ' | '
-            + (', '.join(f'{k} {v}' for k, v in sorted(failures.items())) or '–') + ' |')
+            + (', '.join(f'{k} {v}' for k, v in sorted(failures.items())) or '–') + ' | '
+            + _retry_cell([r['retry'] for r in rows if 'retry' in r]) + ' |')
     total = sum(r['planned'] for r in records)
     good = sum(r['planned'] and r['final_error'] <= ERROR_BOUND for r in records)
     singular = [r for r in records if r['singular']]
@@ -137,7 +145,24 @@ def table(records: list, mode: str, jobs: int, elapsed: float, header: str = '')
               f'(and {explained} more in the reference run); '
               f'pairs with a joint on the locus: {sum(r["planned"] for r in singular)}/'
               f'{len(singular)} planned.']
+    retried = [r['retry'] for r in records if 'retry' in r]
+    if retried:
+        limits = sorted({(r['time_limit'], r['max_charts']) for r in retried})
+        planned = [r for r in retried if r['planned']]
+        lines.append(
+            f'Retried with a longer search ({", ".join(f"{t:g} s, {c} charts" for t, c in limits)}'
+            f'): {len(planned)}/{len(retried)} planned, '
+            f'{sum(r["final_error"] <= ERROR_BOUND for r in planned)} with final error ≤ 1e-7.')
     return '\n'.join(lines) + '\n'
+
+
+def _retry_cell(retried: list) -> str:
+    if not retried:
+        return '–'
+    planned = [r for r in retried if r['planned']]
+    good = sum(r['final_error'] <= ERROR_BOUND for r in planned)
+    return (f'{len(planned)}/{len(retried)}, {good} '
+            f'({max(r["cpu_s"] for r in retried):.1f})')
 
 
 def main() -> int:
@@ -149,6 +174,11 @@ def main() -> int:
     parser.add_argument('--time-limit', type=float, default=10.0)
     parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
                                                       'random_pairs'))
+    parser.add_argument('--retry-limit', type=float, default=None,
+                        help='plan the unplanned pairs again with this time limit (s)')
+    parser.add_argument('--retry-charts', type=int, default=16)
+    parser.add_argument('--retry-trailers', type=int, default=3,
+                        help='retry only pairs with at most this many trailers')
     parser.add_argument('--rebuild', action='store_true',
                         help='rewrite <out>.md from <out>.json (keeps its machine line)')
     args = parser.parse_args()
@@ -172,6 +202,17 @@ def main() -> int:
             if (k + 1) % 25 == 0:
                 print(f'{k + 1}/{len(cases)} pairs, {time.monotonic() - started:.0f} s',
                       file=sys.stderr, flush=True)
+        if args.retry_limit is not None:
+            again = [k for k, r in enumerate(records)
+                     if not r['planned'] and r['n'] <= args.retry_trailers]
+            retries = [pool.submit(run_pair, cases[k], args.mode, args.retry_limit,
+                                   args.retry_charts) for k in again]
+            for k, future in zip(again, retries):
+                retry = future.result()
+                retry.update(time_limit=args.retry_limit, max_charts=args.retry_charts)
+                for key in ('index', 'n', 'singular', 'start', 'goal'):
+                    retry.pop(key)
+                records[k]['retry'] = retry
     text = table(records, args.mode, args.jobs, time.monotonic() - started)
     print(text)
     with open(args.out + '.md', 'w', encoding='utf-8') as stream:
