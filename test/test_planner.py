@@ -66,6 +66,31 @@ def test_paper_figures_plan_and_closed_loop(name, mode):
 
 
 @pytest.mark.parametrize('name', sorted(FIGURES))
+def test_crossing_times_lie_on_the_locus_and_converge_fast(name, monkeypatch):
+    """Each crossing time puts θ2 − θ1 on ±π/2 to rounding; the refinement is superlinear.
+
+    The grid plus at most 10 refinement passes: bisection from the grid's brackets to
+    1e-13 would take more than 30 (the guard of the Illinois step once made it fall
+    back to bisection).
+    """
+    start, goal = FIGURES[name]
+    segment = plan(start, goal, mode='minimal', duration=1.0).segments[0]
+    passes = []
+    evaluate = type(segment.trajectory).__call__
+
+    def counted(self, t):
+        passes.append(np.size(t))
+        return evaluate(self, t)
+
+    monkeypatch.setattr(type(segment.trajectory), '__call__', counted)
+    crossings = segment.singular_crossings()
+    assert len(crossings) == 2 and 1 + 1 <= len(passes) <= 1 + 10
+    for joint, t in crossings:
+        zeta = segment.configuration(np.array(t))
+        assert joint == 2 and abs(math.cos(zeta[4] - zeta[3])) <= 1e-12
+
+
+@pytest.mark.parametrize('name', sorted(FIGURES))
 def test_gentle_is_gentler_than_minimal(name):
     start, goal = FIGURES[name]
     minimal = plan(start, goal, mode='minimal', duration=1.0)

@@ -187,7 +187,7 @@ def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.
 
     # Eight-point coarse and sixteen-point fine rules: on the paper's figures (both
     # roots) as accurate as six and twelve (1e-15 against a 1e-13 reference) in one
-    # round fewer, 1.3 times faster.
+    # round fewer, 1.15 times faster.
     return adaptive_rule(integrand, tolerance=tolerance, panels=32, nodes=8)[0]
 
 
@@ -440,8 +440,8 @@ class Segment:
         """Find the joints i and times t where θ_i − θ_{i−1} crosses ±π/2 inside the segment.
 
         Sign changes of cos(θ_i − θ_{i−1}) on a fine grid, refined by a vectorised
-        Illinois iteration to 1e-13 in s (60 iterations at most). Returns a list of
-        (joint, physical time).
+        Illinois iteration to 1e-13 in s or |cos| ≤ 1e-14 (60 iterations at most).
+        Returns a list of (joint, physical time).
         """
         n = self.chart.trailers
         if n == 0:
@@ -464,7 +464,11 @@ class Segment:
         g_lo = g[ks, joints].copy()
         g_hi = g[ks + 1, joints].copy()
         rows = np.arange(ks.size)
-        # Vectorised Illinois (modified regula falsi) on all brackets at once.
+        # Vectorised Illinois (modified regula falsi) on all brackets at once. A bracket
+        # is done when it is narrower than 1e-13 or its newest iterate has |cos| at
+        # rounding level; it is frozen then (further steps on rounding noise wander).
+        root = hi.copy()
+        done = np.zeros(ks.size, dtype=bool)
         for _ in range(60):
             mid = hi - g_hi * (hi - lo) / (g_hi - g_lo)
             # lo is the kept end, hi the newest iterate: either may be the larger.
@@ -476,8 +480,12 @@ class Segment:
             lo = np.where(same, lo, hi)
             g_lo = np.where(same, 0.5 * g_lo, g_hi)
             hi, g_hi = mid, g_mid
-            if np.all((np.abs(hi - lo) < 1e-13) | (np.abs(g_mid) <= 1e-15)):
+            finished = ~done & ((np.abs(hi - lo) < 1e-13) | (np.abs(g_mid) <= 1e-14))
+            root = np.where(finished, hi, root)
+            done |= finished
+            if np.all(done):
                 break
+        root = np.where(done, root, hi)
         out = [(int(j) + 1, self.t_start + float(t) * self.duration)
-               for j, t in zip(joints, hi)]
+               for j, t in zip(joints, root)]
         return sorted(out, key=lambda item: item[1])
