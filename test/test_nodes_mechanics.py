@@ -106,6 +106,67 @@ def test_plan_while_executing_preempts(harness, fake_planner):
     assert np.max(np.abs(sim.configuration - second.goal)) < 1e-3
 
 
+def test_the_executing_plan_gets_its_messages_when_plans_queue_up(harness, fake_planner):
+    """Publish the messages of the plan that executes when two plans queue up.
+
+    Two plans are queued behind a busy planning thread: the second one executes, and
+    its path and trajectory must be published (the first plan's messages job must not
+    skip them because the second plan's messages job is queued too).
+    """
+    from nav_msgs.msg import Path
+    from trajectory_msgs.msg import JointTrajectory
+    paths = harness.record(Path, f'{harness.namespace}/planned_path', cv_qos())
+    trajectories = harness.record(JointTrajectory,
+                                  f'{harness.namespace}/planned_trajectory', cv_qos())
+    node, sim = start(harness)
+    release = threading.Event()
+    node._submit(lambda: release.wait(10))  # hold the planning thread
+    goals = [np.array([0.5, 0.0, 0.0, 0.0, 0.0]), np.array([0.7, 0.1, 0.0, 0.1, 0.2])]
+    for goal in goals:
+        node._submit(lambda g=goal: node._plan_and_execute(g, 'test'), planning=True)
+    release.set()
+    assert wait_until(lambda: len(fake_planner) == 2 and node._execution is not None
+                      and node._execution.plan is fake_planner[1], 10)
+    executing_end = fake_planner[1].configuration(fake_planner[1].duration)
+    assert wait_until(lambda: paths and trajectories, 10), 'no planned_path/trajectory'
+    last = paths[-1].poses[-1].pose.position
+    assert (last.x, last.y) == pytest.approx(tuple(executing_end[:2]), abs=1e-9)
+    assert trajectories[-1].points[-1].positions == pytest.approx(list(executing_end),
+                                                                  abs=1e-9)
+
+
+def test_messages_of_a_plan_are_deferred_not_lost_behind_a_planning_job(harness,
+                                                                        fake_planner):
+    """Build a plan's messages after a queued planning job that installs nothing.
+
+    Such a job (a refusal) interrupts building the current plan's messages; they must
+    be built once it is done, not dropped.
+    """
+    from nav_msgs.msg import Path
+    paths = harness.record(Path, f'{harness.namespace}/planned_path', cv_qos())
+    node, sim = start(harness)
+    release = threading.Event()
+    node._submit(lambda: release.wait(10))
+
+    def plan_then_queue_a_refusal() -> None:
+        node._plan_and_execute(np.array(GOAL), 'test')  # queues the messages job
+        node._submit(lambda: None, planning=True)  # queued behind the messages job
+
+    node._submit(plan_then_queue_a_refusal, planning=True)
+    release.set()
+    assert wait_until(lambda: paths, 10), 'the plan never got its planned_path'
+    end = fake_planner[-1].configuration(fake_planner[-1].duration)
+    last = paths[-1].poses[-1].pose.position
+    assert (last.x, last.y) == pytest.approx(tuple(end[:2]), abs=1e-9)
+
+
+def cv_qos():
+    """Return the planner's latched QoS of its plan messages."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 def test_goal_topic_starts_a_maneuver(harness, fake_planner):
     node, sim = start(harness)
     pub = harness.client.create_publisher(JointState, f'{harness.namespace}/goal', 10)

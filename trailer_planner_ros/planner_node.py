@@ -201,6 +201,10 @@ class TrailerPlannerNode(Node):
         self._workers: Optional[PlanningProcess] = (
             PlanningProcess() if bool(values['planning_process']) else None)
         self._jobs: queue.Queue = queue.Queue()
+        # Planning jobs queued and not yet started: they interrupt building the current
+        # plan's messages (visuals jobs do not count).
+        self._planning_queued = 0
+        self._queue_lock = threading.Lock()
         self._wake = self.create_guard_condition(lambda: None, callback_group=self._monitor)
         self._worker = threading.Thread(target=self._work, daemon=True,
                                         name=f'{self.get_name()}_planning')
@@ -387,19 +391,23 @@ class TrailerPlannerNode(Node):
                 return
             plan, goal, stamp = pending
             frame = str(self._values['frame_id'])
-            # Long plans take tens of ms to convert: a planning request that arrives
-            # meanwhile interrupts the conversion and goes first (its plan replaces
-            # these messages anyway, and queues its own). The three messages share
-            # one sampling of the plan.
+            # Long plans take tens of ms to convert: a planning job queued meanwhile
+            # interrupts the conversion and goes first. If it installs a new plan, that
+            # plan's messages replace these; if not (a refusal, a coalesced goal), these
+            # are built afterwards: the pending messages are put back and queued again.
+            # The three messages share one sampling of the plan.
+            superseded = self._planning_waits
 
-            def superseded() -> bool:
-                return not self._jobs.empty()
+            def defer() -> None:
+                if self._visuals is None:
+                    self._visuals = pending
+                self._submit(self._publish_visuals)
 
             if superseded():
-                return
+                return defer()
             samples = conversions.plan_samples(plan, conversions.VISUAL_RATE)
             if superseded():
-                return
+                return defer()
             self._static_markers = list(conversions.markers_for(
                 None, float(self._values['hitch_length']), frame, stamp, plan, goal,
                 samples=samples).markers)
@@ -408,13 +416,14 @@ class TrailerPlannerNode(Node):
             path = conversions.path_from_plan(plan, stamp, frame, samples=samples,
                                               interrupt=superseded)
             if path is None:
-                return
+                return defer()
             self._path_pub.publish(path)
             trajectory = conversions.trajectory_from_plan(plan, stamp, frame,
                                                           samples=samples,
                                                           interrupt=superseded)
-            if trajectory is not None:
-                self._trajectory_pub.publish(trajectory)
+            if trajectory is None:
+                return defer()
+            self._trajectory_pub.publish(trajectory)
         except Exception as exc:  # visualisation must never stop execution
             self.get_logger().error(f'publishing the plan failed: {exc!r}')
 
@@ -564,7 +573,7 @@ class TrailerPlannerNode(Node):
                          replan=True)
         ex.freeze = np.array(meas.zeta, dtype=float)
         ex.hold_event.set()
-        self._submit(self._replan)
+        self._submit(self._replan, planning=True)
 
     def _start_hold(self, ex: _Execution, reason: str, replan: bool) -> None:
         if not ex.hold:
@@ -582,7 +591,7 @@ class TrailerPlannerNode(Node):
             ex.freeze = np.array(zeta, dtype=float)
             ex.hold_event.set()
             if ex.replan_wanted:
-                self._submit(self._replan)
+                self._submit(self._replan, planning=True)
 
     def _on_configuration(self, msg: JointState) -> None:
         try:
@@ -637,7 +646,7 @@ class TrailerPlannerNode(Node):
         """Serve ``~/plan``: the plan is computed on the planning thread, awaited here."""
         try:
             done = Future()
-            self._submit(lambda: self._plan_request(response), done)
+            self._submit(lambda: self._plan_request(response), done, planning=True)
             answer = await done
             try:
                 self._submit(self._publish_visuals)  # the plan's messages, after the answer
@@ -670,11 +679,23 @@ class TrailerPlannerNode(Node):
         return response
 
     # ----------------------------------------------------------- planning thread
-    def _submit(self, job: Any, done: Optional[Future] = None) -> None:
-        """Queue ``job`` for the planning thread; ``done`` receives its result."""
+    def _submit(self, job: Any, done: Optional[Future] = None, planning: bool = False
+                ) -> None:
+        """Queue ``job`` for the planning thread; ``done`` receives its result.
+
+        ``planning`` marks a job that may install a new plan: while one is queued, the
+        current plan's messages are not built (:meth:`_publish_visuals`).
+        """
         if not self._worker.is_alive():
             raise RuntimeError('the planning thread has stopped (node destroyed?)')
-        self._jobs.put((job, done))
+        with self._queue_lock:
+            self._planning_queued += planning
+        self._jobs.put((job, done, planning))
+
+    def _planning_waits(self) -> bool:
+        """Whether a planning job is queued behind the running job."""
+        with self._queue_lock:
+            return self._planning_queued > 0
 
     def _work(self) -> None:
         """Run queued planning jobs until destroy_node queues None."""
@@ -682,7 +703,9 @@ class TrailerPlannerNode(Node):
             item = self._jobs.get()
             if item is None:
                 return
-            job, done = item
+            job, done, planning = item
+            with self._queue_lock:
+                self._planning_queued -= planning
             try:
                 result = job()
             except Exception as exc:  # jobs catch their own; this is a last resort
@@ -730,7 +753,7 @@ class TrailerPlannerNode(Node):
                 return
             # Goals faster than planning coalesce: only the latest one is planned for.
             self._pending_goal = goal
-            self._submit(self._plan_pending_goal)
+            self._submit(self._plan_pending_goal, planning=True)
         except Exception as exc:
             self.get_logger().error(f'goal callback failed: {exc!r}')
 
