@@ -310,3 +310,62 @@ def test_execute_refuses_bad_max_step(max_step):
     result = plan(*FIGURE_1, mode='minimal', duration=1.0)
     with pytest.raises(ConfigurationError, match='max_step must be a positive number'):
         execute(result, max_step=max_step)
+
+
+class _Checks:
+    """Stand-ins for the candidate checks of ``_accepted_segment``: a verdict per path."""
+
+    def __init__(self, verdicts):
+        self.verdicts = verdicts  # trajectory -> None (passes) or the reason it fails
+        self.checked = []
+
+    def margin(self, chart, trajectory, floor):
+        self.checked.append(trajectory)
+        if self.verdicts[trajectory] is not None:
+            raise UnreachableError(self.verdicts[trajectory])
+        return 0.5
+
+
+@pytest.mark.parametrize('efforts, verdicts, picked, checked', [
+    # The least-effort candidate fails a check: the next one by effort is taken and
+    # the third is never checked.
+    ((5.0, 2.0, 9.0), (None, 'too close', None), 'a', ['b', 'a']),
+    # Candidates whose effort overflows come last, in their original order.
+    ((math.inf, 3.0, math.inf), ('no', 'no', None), 'c', ['b', 'a', 'c']),
+    # Only one candidate: no ranking, its effort is left for the summary.
+    ((7.0,), (None,), 'a', ['a']),
+])
+def test_candidates_are_checked_in_order_of_effort(monkeypatch, efforts, verdicts, picked,
+                                                   checked):
+    from trailer_planner_ros.core import planner
+    names = 'abc'[:len(efforts)]
+    checks = _Checks(dict(zip(names, verdicts)))
+    monkeypatch.setattr(planner, '_single_segment',
+                        lambda *args: [(name, f'root-{name}') for name in names])
+    monkeypatch.setattr(planner, 'unit_effort',
+                        lambda chart, trajectory, length: dict(zip(names, efforts))[trajectory])
+    monkeypatch.setattr(planner, '_check_margin', checks.margin)
+    monkeypatch.setattr(planner, '_check_gain', lambda chart, trajectory: 2.0)
+    monkeypatch.setattr(planner, '_check_no_fold', lambda chart, trajectory, za: None)
+    chart = Chart(np.zeros(5))
+    piece = planner._accepted_segment(chart, None, None, 'minimal', 1.0, math.inf,
+                                      np.zeros(5), 1e-3, True)
+    assert piece.trajectory == picked and piece.method == f'root-{picked}'
+    assert checks.checked == checked
+    expected = dict(zip(names, efforts))[picked] if len(efforts) > 1 else math.nan
+    assert (math.isnan(piece.unit_effort) and not math.isfinite(expected)) or \
+        piece.unit_effort == expected
+
+
+def test_when_no_candidate_passes_the_first_ones_reason_is_given(monkeypatch):
+    from trailer_planner_ros.core import planner
+    checks = _Checks({'a': 'first reason', 'b': 'second reason'})
+    monkeypatch.setattr(planner, '_single_segment', lambda *args: [('a', 'x'), ('b', 'y')])
+    monkeypatch.setattr(planner, 'unit_effort', lambda chart, trajectory, length:
+                        {'a': 4.0, 'b': 1.0}[trajectory])
+    monkeypatch.setattr(planner, '_check_margin', checks.margin)
+    monkeypatch.setattr(planner, '_check_no_fold', lambda chart, trajectory, za: None)
+    with pytest.raises(UnreachableError, match='^first reason$'):
+        planner._accepted_segment(Chart(np.zeros(5)), None, None, 'minimal', 1.0, math.inf,
+                                  np.zeros(5), 1e-3, True)
+    assert checks.checked == ['b', 'a']

@@ -183,7 +183,11 @@ def _yaw_quaternion(yaw: float) -> Quaternion:
 
 
 def plan_samples(plan: Any, rate_hz: float, max_samples: int = MAX_SAMPLES) -> Any:
-    """Sample a plan for its messages: at ``rate_hz``, reduced to ``max_samples``."""
+    """Sample a plan for its messages: at ``rate_hz``, reduced to ``max_samples``.
+
+    The rate is never reduced below 1 Hz, so a plan longer than ``max_samples − 1``
+    seconds gets one sample per second (and t = T) instead.
+    """
     duration = float(plan.duration)
     rate = float(rate_hz)
     if duration > 0.0:
@@ -212,7 +216,8 @@ def path_from_plan(plan: Any, stamp_ns: int, frame_id: str, rate_hz: float = VIS
         Stamp of the path; pose ``i`` is stamped ``stamp_ns + t_i``.
     frame_id : str
     rate_hz : float
-        Sampling rate (reduced so that at most :data:`MAX_SAMPLES` poses are sent).
+        Sampling rate (reduced so that at most :data:`MAX_SAMPLES` poses are sent, but
+        not below 1 Hz: see :func:`plan_samples`).
     samples : PlanSamples, optional
         ``plan_samples(plan, rate_hz)`` when already computed (shared with
         :func:`trajectory_from_plan`).
@@ -320,7 +325,8 @@ def plan_path_xy(plan: Any) -> np.ndarray:
     Returns
     -------
     numpy.ndarray, shape (k, 2)
-        (x, y) in m, at most 1000 points (20 Hz for plans up to 50 s).
+        (x, y) in m: 20 Hz for plans up to 50 s, then at most
+        :data:`MARKER_PATH_POINTS` points (but at least 1 Hz, see :func:`plan_samples`).
     """
     samples = plan_samples(plan, VISUAL_RATE, MARKER_PATH_POINTS)
     return np.asarray(samples.configuration, dtype=float)[:, :2]

@@ -715,8 +715,8 @@ class Chart:
             ψ(x) on this chart's sheets.
         nu, eta, mu : numpy.ndarray, shape (m,)
             The feedback ν_n, η_n, μ_n at ζ (infinite or NaN on the boundary).
-        margins : numpy.ndarray, shape (m, n + 1)
-            As :meth:`margins` of ζ.
+        margins : numpy.ndarray, shape (m, n + 1), or None
+            As :meth:`margins` of ζ (None unless ``margins``).
 
         Raises
         ------

@@ -206,8 +206,8 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     """List the candidate controls of one segment from p to q in ``chart``.
 
     Minimal mode: every minimal solution whose commands are finite and whose path keeps
-    :data:`_MARGIN_FLOOR` on a grid (the caller checks them further and ranks the
-    survivors). Gentle mode: the one least-effort exact plan. Raises UnreachableError
+    :data:`_MARGIN_FLOOR` on a grid (the caller ranks them by effort and checks them
+    further). Gentle mode: the one least-effort exact plan. Raises UnreachableError
     when there is none.
     """
     flags = chart.pattern.singular
@@ -258,40 +258,38 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     ranked by effort (adaptive rule to 1e-8 relative, kept for the plan's summary; a
     grid estimate is no use here: on 125 such pairs it was off by up to 100 times and
     ranked 59 of them wrongly) and checked in that order until one passes. Raises
-    UnreachableError with the least-effort candidate's reason when none passes.
+    UnreachableError with the first candidate's reason when none passes.
     """
     candidates = _single_segment(chart, p, q, mode, hitch_length, deadline)
     # Several candidates: rank them by effort first, so that the checks below stop at
     # the first (least-effort) candidate that passes them all; that candidate is the
     # least-effort one among those that pass, as if every candidate were checked.
+    # Candidates whose effort cannot be computed come last, in their original order.
     efforts = [math.nan] * len(candidates)
     if len(candidates) > 1:
-        efforts = [unit_effort(chart, trajectory, hitch_length)
-                   for trajectory, _ in candidates]
-        if not any(np.isfinite(efforts)):
-            raise UnreachableError(f'every minimal solution in chart {chart.pattern} has '
-                                   'commands that overflow')
-    order = sorted(range(len(candidates)),
-                   key=lambda k: efforts[k] if np.isfinite(efforts[k]) else math.inf)
-    reasons: list[str] = []
+        for k, (trajectory, _) in enumerate(candidates):
+            try:
+                efforts[k] = unit_effort(chart, trajectory, hitch_length)
+            except (ConfigurationError, np.linalg.LinAlgError):
+                efforts[k] = math.inf  # the commands overflow somewhere along the path
+    ranked = sorted((k for k in range(len(candidates)) if np.isfinite(efforts[k])),
+                    key=lambda k: efforts[k])
+    order = ranked + [k for k in range(len(candidates)) if k not in ranked]
+    reasons: dict[int, str] = {}
     for k in order:
         trajectory, method = candidates[k]
-        if len(candidates) > 1 and not np.isfinite(efforts[k]):
-            reasons.append(f'the commands of a minimal solution in chart {chart.pattern} '
-                           'overflow')
-            continue
         try:
             if not allow_fold:
                 _check_no_fold(chart, trajectory, za)
             margin = _check_margin(chart, trajectory, floor)
             gain = _check_gain(chart, trajectory)
         except UnreachableError as exc:
-            reasons.append(str(exc))
+            reasons[k] = str(exc)
             continue
         piece = _Piece(chart, trajectory, '', method, gain, margin)
-        piece.unit_effort = efforts[k]
+        piece.unit_effort = efforts[k] if np.isfinite(efforts[k]) else math.nan
         return piece
-    raise UnreachableError(reasons[0])
+    raise UnreachableError(reasons[min(reasons)])  # the first candidate's reason
 
 
 def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:

@@ -23,7 +23,8 @@ from .errors import ConfigurationError, PlanningError
 from .quadrature import KRTrajectory, kr_trajectory
 from .solver import project_to_endpoint
 
-__all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_effort',
+__all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands',
+           'unit_commands_and_margins', 'unit_effort',
            'REANCHOR_ITERATIONS', 'REANCHOR_FALLBACK_TOLERANCE']
 
 #: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
@@ -155,12 +156,21 @@ def unit_commands_and_margins(chart: Chart, trajectory: KRTrajectory, s: np.ndar
                               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
     """Evaluate :func:`unit_commands` and the chart margins along a path in one pass.
 
+    Parameters
+    ----------
+    chart : Chart
+    trajectory : KRTrajectory
+    s : array_like, any shape
+        Normalised times in [0, 1].
+    margins : bool
+        Whether to compute the margins (else None is returned for them).
+
     Returns
     -------
-    zeta : numpy.ndarray, shape (m, n + 3)
-    v1, v2 : numpy.ndarray, shape (m,)
+    zeta : numpy.ndarray, shape s.shape + (n + 3,)
+    v1, v2 : numpy.ndarray, shape s.shape
         Infinite or NaN where the path meets the chart's boundary.
-    margins : numpy.ndarray, shape (m, n + 1), or None
+    margins : numpy.ndarray, shape s.shape + (n + 1,), or None
         :meth:`.chart.Chart.margins` of ζ (None unless ``margins``).
 
     Raises
@@ -470,7 +480,9 @@ class Segment:
         root = hi.copy()
         done = np.zeros(ks.size, dtype=bool)
         for _ in range(60):
-            mid = hi - g_hi * (hi - lo) / (g_hi - g_lo)
+            with np.errstate(divide='ignore', invalid='ignore'):
+                # (a frozen bracket may have g_hi = g_lo: its step is not finite)
+                mid = hi - g_hi * (hi - lo) / (g_hi - g_lo)
             # lo is the kept end, hi the newest iterate: either may be the larger.
             left, right = np.minimum(lo, hi), np.maximum(lo, hi)
             mid = np.where((mid <= left) | (mid >= right) | ~np.isfinite(mid),
