@@ -15,9 +15,10 @@ with rtol = atol = 1e-13 and steps of at most 1 ms: where that run reaches the g
 miss is the integrator's (its error estimate underrates the closed loop's sensitivity near
 a chart boundary), not the plan's. With ``--retry-limit S`` every pair of at most
 ``--retry-trailers`` trailers that was not planned is planned once more with a time limit
-of S seconds (and ``--retry-charts`` charts), reported in its own column: the failures at
-n ≤ 3 are searches that ran out of time, while at n = 4 two pairs tried with 120 s and 64
-charts still failed (which is why n ≥ 4 is not retried by default). Writes ``<out>.md``
+of S seconds (and ``--retry-charts`` charts), reported in its own column. By default only
+n ≤ 3 is retried, where the failures of the 10 s run are searches that ran out of time;
+``--retry-trailers 5`` retries every n (slow: each failing pair uses the whole limit).
+Writes ``<out>.md``
 (table) and ``<out>.json`` (every pair; a retried pair keeps its first record and adds
 ``retry``).
 """
