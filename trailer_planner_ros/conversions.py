@@ -16,7 +16,7 @@ import json
 import math
 from typing import Any, Callable, Iterable, Optional
 
-from builtin_interfaces.msg import Duration, Time
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, Quaternion, TwistStamped
 from nav_msgs.msg import Path
@@ -136,9 +136,12 @@ def ns_to_time(ns: int) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def _duration(seconds: float) -> Duration:
-    ns = max(0, int(round(float(seconds) * 1e9)))
-    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+def _set_time(field: Any, ns: int) -> None:
+    """Set a Time or Duration field in place from integer nanoseconds (>= 0).
+
+    Much faster than building a new message for every pose of a long plan.
+    """
+    field.sec, field.nanosec = divmod(max(0, ns), 1_000_000_000)
 
 
 def joint_state_from_configuration(zeta: ArrayLike, stamp_ns: int,
@@ -242,7 +245,7 @@ def path_from_plan(plan: Any, stamp_ns: int, frame_id: str, rate_hz: float = VIS
         # Field by field: much faster than building Header, Point and Quaternion.
         pose = PoseStamped()
         header = pose.header
-        header.stamp.sec, header.stamp.nanosec = divmod(max(0, ns), 1_000_000_000)
+        _set_time(header.stamp, ns)
         header.frame_id = frame_id
         position, orientation = pose.pose.position, pose.pose.orientation
         position.x, position.y = x, y
@@ -271,8 +274,7 @@ def trajectory_from_plan(plan: Any, stamp_ns: int, frame_id: str,
     msg = JointTrajectory()
     msg.header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
     msg.joint_names = configuration_names(zeta.shape[1] - 3)
-    offsets = np.maximum(0, np.round(np.asarray(samples.t, dtype=float) * 1e9)
-                         ).astype(np.int64).tolist()
+    offsets = np.round(np.asarray(samples.t, dtype=float) * 1e9).astype(np.int64).tolist()
     points = []
     for k, (ns, z, r) in enumerate(zip(offsets, zeta.tolist(), rates.tolist())):
         if interrupt is not None and k % INTERRUPT_CHUNK == 0 and interrupt():
@@ -280,8 +282,7 @@ def trajectory_from_plan(plan: Any, stamp_ns: int, frame_id: str,
         point = JointTrajectoryPoint()
         point.positions = z
         point.velocities = r
-        since = point.time_from_start
-        since.sec, since.nanosec = divmod(ns, 1_000_000_000)
+        _set_time(point.time_from_start, ns)
         points.append(point)
     msg.points = points
     return msg
@@ -319,8 +320,12 @@ def _body_markers(ns: str, zeta: np.ndarray, hitch_length: float, header: Header
     return out
 
 
-def plan_path_xy(plan: Any) -> np.ndarray:
+def plan_path_xy(plan: Any, samples: Any = None) -> np.ndarray:
     """Sample the last trailer's axle along ``plan`` for the path marker.
+
+    ``samples`` (optional) is ``plan_samples(plan, ...)`` when already computed: every
+    k-th of them is taken (at most :data:`MARKER_PATH_POINTS`, the last one included)
+    instead of sampling the plan again.
 
     Returns
     -------
@@ -328,8 +333,11 @@ def plan_path_xy(plan: Any) -> np.ndarray:
         (x, y) in m: 20 Hz for plans up to 50 s, then at most
         :data:`MARKER_PATH_POINTS` points (but at least 1 Hz, see :func:`plan_samples`).
     """
-    samples = plan_samples(plan, VISUAL_RATE, MARKER_PATH_POINTS)
-    return np.asarray(samples.configuration, dtype=float)[:, :2]
+    if samples is None:
+        samples = plan_samples(plan, VISUAL_RATE, MARKER_PATH_POINTS)
+    xy = np.asarray(samples.configuration, dtype=float)[:, :2]
+    stride = -(-(len(xy) - 1) // (MARKER_PATH_POINTS - 1))
+    return np.concatenate([xy[:-1:stride], xy[-1:]]) if stride > 1 else xy
 
 
 def markers_for(zeta: Optional[ArrayLike], hitch_length: float, frame_id: str,
@@ -338,9 +346,8 @@ def markers_for(zeta: Optional[ArrayLike], hitch_length: float, frame_id: str,
     """Build RViz markers: bodies and hitches at ``zeta``, the plan's path, the goal.
 
     Any of ``zeta``, ``plan`` and ``goal`` may be ``None``; their markers are left out.
-    ``samples`` (optional) is ``plan_samples(plan, ...)`` when already computed: the
-    path marker takes every k-th of them (at most :data:`MARKER_PATH_POINTS`, the
-    last one included) instead of sampling the plan again.
+    ``samples`` (optional) is ``plan_samples(plan, ...)`` when already computed (see
+    :func:`plan_path_xy`).
     """
     header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
     array = MarkerArray()
@@ -360,12 +367,7 @@ def markers_for(zeta: Optional[ArrayLike], hitch_length: float, frame_id: str,
             hitches.points.append(Point(x=float(b[0]), y=float(b[1]), z=0.1 * hitch_length))
         items.append(hitches)
     if plan is not None:
-        if samples is None:
-            xy = plan_path_xy(plan)
-        else:
-            xy = np.asarray(samples.configuration, dtype=float)[:, :2]
-            stride = -(-(len(xy) - 1) // (MARKER_PATH_POINTS - 1))
-            xy = np.concatenate([xy[:-1:stride], xy[-1:]]) if stride > 1 else xy
+        xy = plan_path_xy(plan, samples)
         path = Marker(header=header, ns='path', id=0, type=Marker.LINE_STRIP,
                       action=Marker.ADD)
         path.scale.x = 0.03 * hitch_length

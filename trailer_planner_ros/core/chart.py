@@ -393,7 +393,7 @@ class Chart:
         values = self._evaluate(p)
         self.sheets = tuple(int(v) for v in self._sheet_indices(p, values))
         self._parity = np.array([(-1.0) ** m for m in self.sheets])
-        margins = self._margins_from(p, self._atoms(p), values)
+        margins = self._margins_from(self._atoms(p), values)
         worst = int(np.argmin(margins))
         if not margins[worst] > 0.0:
             raise ChartDomainError(
@@ -477,7 +477,7 @@ class Chart:
                 sheets.append(math.floor(hitch / math.pi + 0.5))
         return sheets
 
-    def _margins_from(self, z: np.ndarray, atoms: list, values: tuple) -> np.ndarray:
+    def _margins_from(self, atoms: list, values: tuple) -> np.ndarray:
         return self._margins_of_levels(atoms, values[self.trailers + 1:])
 
     def _margins_of_levels(self, atoms: Sequence, levels: Sequence) -> np.ndarray:
@@ -512,7 +512,7 @@ class Chart:
             inside the chart's sheet.
         """
         z = self._check(zeta)
-        return self._margins_from(z, self._atoms(z), self._evaluate(z))
+        return self._margins_from(self._atoms(z), self._evaluate(z))
 
     def min_margin(self, zeta: ArrayLike) -> JointMargin:
         """Return the smallest margin over all joints (and all configurations of a batch).
@@ -534,7 +534,7 @@ class Chart:
         return bool(inside) if np.ndim(inside) == 0 else inside
 
     def _require_inside(self, z: np.ndarray, atoms: list, values: tuple) -> None:
-        margins = self._margins_from(z, atoms, values)
+        margins = self._margins_from(atoms, values)
         bad = ~(margins > 0.0)
         if np.any(bad):
             flat = bad.reshape(-1, self.trailers + 1)

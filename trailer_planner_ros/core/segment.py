@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 import functools
 import math
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -23,8 +22,7 @@ from .errors import ConfigurationError, PlanningError
 from .quadrature import KRTrajectory, kr_trajectory
 from .solver import project_to_endpoint
 
-__all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands',
-           'unit_commands_and_margins', 'unit_effort',
+__all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_effort',
            'REANCHOR_ITERATIONS', 'REANCHOR_FALLBACK_TOLERANCE']
 
 #: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
@@ -147,45 +145,13 @@ def unit_commands(chart: Chart, trajectory: KRTrajectory, s: np.ndarray
     v1, v2 : numpy.ndarray, shape (m,)
         Inverse feedback v1 = ν̂ u1 + η̂ u2, v2 = μ̂ u2 (per unit normalised time).
     """
-    zeta, v1, v2, _ = unit_commands_and_margins(chart, trajectory, s, margins=False)
-    return zeta, v1, v2
-
-
-def unit_commands_and_margins(chart: Chart, trajectory: KRTrajectory, s: np.ndarray,
-                              margins: bool = True
-                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
-    """Evaluate :func:`unit_commands` and the chart margins along a path in one pass.
-
-    Parameters
-    ----------
-    chart : Chart
-    trajectory : KRTrajectory
-    s : array_like, any shape
-        Normalised times in [0, 1].
-    margins : bool
-        Whether to compute the margins (else None is returned for them).
-
-    Returns
-    -------
-    zeta : numpy.ndarray, shape s.shape + (n + 3,)
-    v1, v2 : numpy.ndarray, shape s.shape
-        Infinite or NaN where the path meets the chart's boundary.
-    margins : numpy.ndarray, shape s.shape + (n + 1,), or None
-        :meth:`.chart.Chart.margins` of ζ (None unless ``margins``).
-
-    Raises
-    ------
-    ConfigurationError
-        Malformed or non-finite ``s``, or a path that overflows.
-    """
     x, u1, u2 = trajectory.state_and_controls(np.reshape(s, -1))
-    zeta, nu, eta, mu, values = chart.psi_feedback(x, margins)
+    zeta, nu, eta, mu, _ = chart.psi_feedback(x, margins=False)
     with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
         v2 = u2 / mu
         v1 = (u1 - eta * v2) / nu
     shape = np.shape(s)
-    return (zeta.reshape(shape + (chart.dimension,)), v1.reshape(shape), v2.reshape(shape),
-            None if values is None else values.reshape(shape + (chart.trailers + 1,)))
+    return zeta.reshape(shape + (chart.dimension,)), v1.reshape(shape), v2.reshape(shape)
 
 
 def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.0,
