@@ -369,3 +369,23 @@ def test_when_no_candidate_passes_the_first_ones_reason_is_given(monkeypatch):
         planner._accepted_segment(Chart(np.zeros(5)), None, None, 'minimal', 1.0, math.inf,
                                   np.zeros(5), 1e-3, True)
     assert checks.checked == ['b', 'a']
+
+
+@pytest.mark.parametrize('joint', [1, 2])
+def test_minimal_mode_splits_at_a_meeting_point(joint):
+    """Split at a meeting point when one hitch crosses ±π/2 alone (ξ and θ0 fixed).
+
+    b0 = 0, so one minimal segment cannot do it; the minimal planner splits it at a
+    meeting point (two exact halves) and the closed loop reaches the goal. Without
+    meeting points this pair fails (the fixed via points' halves have no real
+    solutions).
+    """
+    hitch_start, hitch_goal = np.zeros(3), np.zeros(3)
+    hitch_start[joint], hitch_goal[joint] = -1.3, -1.8
+    start = np.concatenate([[0.0, 0.0, 0.0], np.cumsum(hitch_start)])
+    goal = np.concatenate([[0.0, 0.0, 0.0], np.cumsum(hitch_goal)])
+    result = plan(start, goal, mode='minimal', duration=1.0)
+    assert any('meeting point' in seg.reason for seg in result.segments)
+    assert any(c.joint == joint + 1 for c in result.singular_crossings)
+    assert result.predicted_final_error <= 1e-9
+    assert closed_loop_error(result, goal) <= 1e-7

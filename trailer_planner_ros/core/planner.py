@@ -17,7 +17,11 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    minimal solutions.
 4. **Via points.** When one segment cannot reach the goal (abnormal case b0 = 0,
    negative discriminant of the quadratic, a failed numerical solve) the segment is
-   split at intermediate KR points of the same chart, tried in a fixed order.
+   split at intermediate KR points of the same chart. The minimal mode first tries
+   meeting points (:func:`.solver.meeting_points`: two minimal segments, from each
+   end, whose end points coincide, so both halves are exact by construction); then,
+   where the minimal solve is a closed form, and always in the gentle mode, fixed
+   via points tried in a fixed order.
 5. **Chains of charts.** When no chart contains both start and goal (θ0 across ±π/2
    between the tan and cot branches, a hitch angle past a sheet's boundary, large
    rotations), or when planning in the common chart fails, the straight line between
@@ -54,10 +58,10 @@ from .gentle import gentle_controls
 from .kumpera_ruiz import u2_coordinate
 from .pattern import Pattern, validate_configuration
 from .plan import Crossing, Plan
-from .quadrature import KRTrajectory, kr_trajectory
+from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
 from .segment import Segment, unit_commands, unit_effort
 from .sensitivity import closed_loop_gain
-from .solver import solve_minimal
+from .solver import meeting_points, minimal_structure, solve_minimal
 
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
            'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN']
@@ -202,13 +206,16 @@ def _grid_quality(chart: Chart, trajectory: KRTrajectory) -> tuple[bool, float]:
 
 
 def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
-                    hitch_length: float, deadline: float) -> list[tuple[KRTrajectory, str]]:
+                    hitch_length: float, deadline: float,
+                    known: tuple[PolynomialControls, ...] = ()
+                    ) -> list[tuple[KRTrajectory, str]]:
     """List the candidate controls of one segment from p to q in ``chart``.
 
     Minimal mode: every minimal solution whose commands are finite and whose path keeps
     :data:`_MARGIN_FLOOR` on a grid (the caller ranks them by effort and checks them
-    further). Gentle mode: the one least-effort exact plan. Raises UnreachableError
-    when there is none.
+    further). Gentle mode: the one least-effort exact plan. ``known`` are exact minimal
+    controls from p to q found otherwise (a meeting point's half): candidates besides
+    those of the minimal solve. Raises UnreachableError when there is none.
     """
     flags = chart.pattern.singular
     try:
@@ -217,15 +224,24 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
         minimal_error = None
     except UnreachableError as exc:
         solutions, minimal_error = [], exc
+    controls = [solution.controls for solution in solutions]
+    methods = [solution.method for solution in solutions]
+    for extra in known:
+        if not any(np.allclose(extra.vector, c.vector, rtol=1e-7, atol=1e-9 * max(
+                1.0, float(np.max(np.abs(c.vector))))) for c in controls):
+            controls.append(extra)
+            methods.append('meeting-point')
+    if known:
+        minimal_error = None
     candidates = []
-    for solution in solutions:
-        trajectory = kr_trajectory(flags, p, solution.controls)
+    for solution, method in zip(controls, methods):
+        trajectory = kr_trajectory(flags, p, solution)
         try:
             finite, margin = _grid_quality(chart, trajectory)
         except (ConfigurationError, np.linalg.LinAlgError):
             continue  # the path overflows somewhere: not a usable candidate
         if finite and margin >= _MARGIN_FLOOR:
-            candidates.append((trajectory, solution.method))
+            candidates.append((trajectory, method))
     if mode == 'minimal':
         if minimal_error is not None:
             raise minimal_error
@@ -248,7 +264,8 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
 
 def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
                       hitch_length: float, deadline: float, za: np.ndarray, floor: float,
-                      allow_fold: bool) -> _Piece:
+                      allow_fold: bool, known: tuple[PolynomialControls, ...] = ()
+                      ) -> _Piece:
     """Return the best candidate segment from p to q that passes every check.
 
     The checks, cheapest first: no fold (unless allowed), the refined margin ≥
@@ -258,9 +275,10 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     ranked by effort (adaptive rule to 1e-8 relative, kept for the plan's summary; a
     grid estimate is no use here: on 125 such pairs it was off by up to 100 times and
     ranked 59 of them wrongly) and checked in that order until one passes. Raises
-    UnreachableError with the first candidate's reason when none passes.
+    UnreachableError with the first candidate's reason when none passes. ``known``: see
+    :func:`_single_segment`.
     """
-    candidates = _single_segment(chart, p, q, mode, hitch_length, deadline)
+    candidates = _single_segment(chart, p, q, mode, hitch_length, deadline, known)
     # Several candidates: rank them by effort first, so that the checks below stop at
     # the first (least-effort) candidate that passes them all; that candidate is the
     # least-effort one among those that pass, as if every candidate were checked.
@@ -341,7 +359,35 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
     except UnreachableError as exc:
         why = str(exc)
     flags = chart.pattern.singular
-    for w in _via_points(flags, p, q):
+    # Minimal mode first tries meeting points: two minimal segments that are exact by
+    # construction (they reach what one segment cannot: the abnormal case, a negative
+    # discriminant, a system without real solutions); each half is still checked like
+    # any segment. (The gentle mode makes its own seeds exact and keeps the fixed via
+    # points below.)
+    meetings = []
+    if mode == 'minimal':
+        meetings = meeting_points(flags, p, q, time_limit=max(1e-3, min(
+            1.0, deadline - time.perf_counter())))
+    for meeting in meetings:
+        if time.perf_counter() > deadline:
+            break
+        try:
+            first = _accepted_segment(chart, p, meeting.point, mode, hitch_length, deadline,
+                                      za, floor, allow_fold, (meeting.first,))
+            second = _accepted_segment(chart, meeting.point, q, mode, hitch_length, deadline,
+                                       za, floor, allow_fold, (meeting.second,))
+        except UnreachableError:
+            continue
+        first.reason = second.reason = (f'meeting point in chart {chart.pattern} because '
+                                        f'one segment fails: {why}')
+        return [first, second]
+    # Then fixed via points; in minimal mode only where the minimal solve is a closed
+    # form. The halves of a numerical one rarely have real solutions (in a one-off
+    # trial, a total-degree homotopy found none for any of 30 such solves that failed
+    # on the comparison's n = 3 cases), and each failure costs a full Newton search.
+    numerical = minimal_structure(flags).method == 'newton'
+    via = [] if mode == 'minimal' and numerical else _via_points(flags, p, q)
+    for w in via:
         if time.perf_counter() > deadline:
             break
         try:

@@ -29,6 +29,14 @@ polynomial-system of §4 in N unknowns. It is solved in three steps:
 
 Every solution is checked: max_j |x_j(1) − q_j| ≤ tolerance · max(1, |p|∞, |q|∞).
 
+Meeting points
+--------------
+A minimal plan does not reach every goal in one segment (the abnormal case, a negative
+discriminant, a system with no real solution). :func:`meeting_points` splits the
+motion into two minimal segments that are exact by construction: minimal controls from
+p and from q (the latter run backwards) whose end points coincide, found by
+minimum-norm Gauss–Newton on the 2(n + 3) coefficients of both.
+
 Projection
 ----------
 :func:`project_to_endpoint` corrects an over-parametrised coefficient vector (u1 and
@@ -59,6 +67,9 @@ __all__ = [
     'residual_scale',
     'endpoint_residual',
     'solve_minimal',
+    'MeetingPoint',
+    'meeting_points',
+    'reversed_controls',
     'project_to_endpoint',
 ]
 
@@ -610,6 +621,156 @@ def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.n
             f'{tolerance:.3g})' + ('; time limit reached' if timed_out else ''))
     return [KRSolution(PolynomialControls(a, np.array([b0])), rel, f'newton-seed-{index}', its)
             for a, rel, its, index in _deduplicate(found)]
+
+
+# ---------------------------------------------------------------------------
+# Meeting points: two minimal segments that are exact by construction
+# ---------------------------------------------------------------------------
+
+#: Seed of the pseudo-random starting points of :func:`meeting_points`.
+_MEETING_SEED = 31
+
+
+@dataclass(frozen=True, eq=False)
+class MeetingPoint:
+    """Two minimal segments p → w → q (the result of :func:`meeting_points`).
+
+    Attributes
+    ----------
+    point : numpy.ndarray, shape (N,)
+        The intermediate KR point w.
+    first, second : PolynomialControls
+        Minimal controls (u1 of degree n + 1, constant u2) of p → w and of w → q.
+    residual : float
+        Relative end-point residual of the worse of the two segments.
+    """
+
+    point: np.ndarray
+    first: PolynomialControls
+    second: PolynomialControls
+    residual: float
+
+
+def reversed_controls(controls: PolynomialControls) -> PolynomialControls:
+    """Return the controls that run a path backwards: u(t) ↦ −u(1 − t).
+
+    The KR system is driftless, so if ``controls`` steer p to q on [0, 1], the result
+    steers q to p along the same path. In the shifted Chebyshev basis T_k(2(1 − t) − 1)
+    = (−1)^k T_k(2t − 1), so coefficient k is multiplied by −(−1)^k.
+    """
+    def flip(c: np.ndarray) -> np.ndarray:
+        return -c * (-1.0) ** np.arange(c.size)
+    return PolynomialControls(flip(controls.u1), flip(controls.u2))
+
+
+def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
+                   count: int = 4, attempts: int = 12, max_iterations: int = 120,
+                   tolerance: float = TOLERANCE, time_limit: float = 0.5
+                   ) -> list[MeetingPoint]:
+    """Split p → q into two exact minimal segments that meet at an intermediate point.
+
+    Unknowns: minimal controls (a, b) from p and (a', b') from q, 2(n + 3) coefficients;
+    equations: the N end points agree, x(1; p, a, b) = x(1; q, a', b'). The
+    Levenberg–Marquardt-damped minimum-norm Gauss–Newton of :func:`project_to_endpoint`
+    solves them from seeds with b and b' of either sign (so neither segment is
+    abnormal). The meeting point w is the common end point; p → w uses (a, b), and
+    w → q the controls from q run backwards (:func:`reversed_controls`). Both segments
+    are checked with the plain end-point map.
+
+    Parameters
+    ----------
+    singular : Pattern or sequence of bool, length n
+    p, q : array_like, shape (N,)
+        Start and goal in KR coordinates.
+    count : int
+        Stop after this many distinct meeting points.
+    attempts : int
+        Number of seeds.
+    max_iterations : int
+        Gauss–Newton steps per seed.
+    tolerance : float
+        Accepted relative residual of each segment.
+    time_limit : float
+        Wall-time budget in s.
+
+    Returns
+    -------
+    list of MeetingPoint
+        Possibly empty; in the order found (smaller seeds first).
+
+    Raises
+    ------
+    PatternError, ConfigurationError
+        Malformed pattern, points or parameters.
+    """
+    flags = normalize_singular(singular)
+    start = validate_point(p, flags, 'p')
+    goal = validate_point(q, flags, 'q')
+    count = _check_positive_int(count, 'count')
+    attempts = _check_positive_int(attempts, 'attempts')
+    max_iterations = _check_positive_int(max_iterations, 'max_iterations')
+    tolerance = _check_positive_float(tolerance, 'tolerance', finite=True)
+    deadline = time.perf_counter() + _check_positive_float(time_limit, 'time_limit',
+                                                           finite=True)
+    n = len(flags)
+    m = n + 3  # coefficients of one minimal control: u1 (n + 2) and b0
+    emap = endpoint_map(flags, n + 1, 0)
+    scale = residual_scale(start, goal)
+    jstar = u2_coordinate(flags)
+
+    def evaluate(v: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        xa, ja = emap.endpoint_jacobian(start, v[:m - 1], v[m - 1:m], 2)
+        xb, jb = emap.endpoint_jacobian(goal, v[m:2 * m - 1], v[2 * m - 1:], 2)
+        res = xa - xb
+        return res, np.hstack([ja, -jb]), float(np.max(np.abs(res)))
+
+    # Seeds alternate u1 = 0 and pseudo-random u1 on both sides (larger after each
+    # round of offsets); u2 moves the u2-coordinate half-way from each end, plus a
+    # common offset of either sign, so that neither constant is near 0 (the abnormal
+    # case) whatever q_j* − p_j* is. Large constants make the system strongly
+    # nonlinear (x_j' = u2 · ∏ x_i), so the offsets stay on the scale of the motion.
+    half = 0.5 * float(goal[jstar] - start[jstar])
+    unit = max(0.5, abs(half))
+    offsets = (0.0, 1.0, -1.0, 2.0, -2.0, 0.5, -0.5, 4.0, -4.0)
+    # The two constants weigh 100 times more in the minimum-norm metric: steps then
+    # keep them near their seeds and bend u1 instead (on random refused goals of the
+    # n = 3 car-singular patterns this converged from 12 seeds for 21 of 24 goals,
+    # against 7 of 24 with equal weights).
+    root_w = np.ones(2 * m)
+    root_w[[m - 1, 2 * m - 1]] = 10.0
+    rng = np.random.default_rng(_MEETING_SEED)
+    found: list[MeetingPoint] = []
+    with np.errstate(all='ignore'):
+        for k in range(attempts):
+            if time.perf_counter() > deadline or len(found) >= count:
+                break
+            offset = offsets[(k // 2) % len(offsets)] * unit
+            if abs(half) + abs(offset) == 0.0:
+                offset = unit
+            size = (0.0, 0.5)[k % 2] * (1 + k // (2 * len(offsets)))
+            v = rng.standard_normal(2 * m) * size
+            v[m - 1] = half + offset        # b: x_j* goes from p_j* to the meeting point
+            v[2 * m - 1] = -half + offset   # b': from q_j* to the meeting point
+            # (A tenth of the tolerance: the second segment's end point is recomputed
+            # from w, which adds its own rounding.)
+            v, norm = _levenberg_marquardt(evaluate, v, root_w, max_iterations,
+                                           0.1 * tolerance * scale, deadline)
+            if not norm <= 0.1 * tolerance * scale or not np.all(np.isfinite(v)):
+                continue
+            first = PolynomialControls(v[:m - 1], v[m - 1:m])
+            second = reversed_controls(PolynomialControls(v[m:2 * m - 1], v[2 * m - 1:]))
+            # w is the end point of the first segment by definition; the second must
+            # bring it to q (exact in exact arithmetic, checked in floating point).
+            w = emap.endpoint(start, first.u1, first.u2)
+            residual = (float(np.max(np.abs(emap.endpoint(w, second.u1, second.u2) - goal)))
+                        / residual_scale(w, goal))
+            if not (np.all(np.isfinite(w)) and residual <= tolerance):
+                continue
+            if any(np.max(np.abs(w - other.point)) <= 1e-9 * residual_scale(w, other.point)
+                   for other in found):
+                continue
+            found.append(MeetingPoint(w, first, second, residual))
+    return found
 
 
 # ---------------------------------------------------------------------------
