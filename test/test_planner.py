@@ -1,6 +1,7 @@
 """Tests of the exact planner (paper §4–5, issue 3): figures, chains, limits, errors."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -389,3 +390,20 @@ def test_minimal_mode_splits_at_a_meeting_point(joint):
     assert any(c.joint == joint + 1 for c in result.singular_crossings)
     assert result.predicted_final_error <= 1e-9
     assert closed_loop_error(result, goal) <= 1e-7
+
+
+def test_a_failed_chain_says_which_limit_stopped_it_and_why_its_spans_failed():
+    """The error names the limit that stopped the search and groups the span failures."""
+    start = [0.0, 0.0, 0.0, 1.7, 3.58, 3.07]
+    goal = [0.5, -0.3, 0.2, -1.05, 0.63, 1.76]
+    with pytest.raises(UnreachableError) as caught:
+        plan(start, goal, mode='minimal', duration=1.0, max_charts=2)
+    text = str(caught.value)
+    assert text.startswith('goal not reached within the chain limit and the time limit '
+                           '(the chain limit stopped the search): no single chart contains '
+                           'both start and goal; 2 spans failed, most often: 1 x ')
+    # The span planned in a chart reports what its single segment and its splits did.
+    assert re.search(r'\(\d+ meeting points and \d+ via points tried, the first failing '
+                     r'because [a-z]', text)
+    with pytest.raises(UnreachableError, match=r'the time limit stopped the search'):
+        plan(start, goal, mode='minimal', duration=1.0, time_limit=1e-3)

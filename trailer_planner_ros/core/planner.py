@@ -46,6 +46,7 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
 from __future__ import annotations
 
 import math
+import re
 import time
 
 import numpy as np
@@ -368,6 +369,7 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
     if mode == 'minimal':
         meetings = meeting_points(flags, p, q, time_limit=max(1e-3, min(
             1.0, deadline - time.perf_counter())))
+    halves: list[str] = []  # why each tried split failed
     for meeting in meetings:
         if time.perf_counter() > deadline:
             break
@@ -376,11 +378,13 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
                                       za, floor, allow_fold, (meeting.first,))
             second = _accepted_segment(chart, meeting.point, q, mode, hitch_length, deadline,
                                        za, floor, allow_fold, (meeting.second,))
-        except UnreachableError:
+        except UnreachableError as exc:
+            halves.append(str(exc))
             continue
         first.reason = second.reason = (f'meeting point in chart {chart.pattern} because '
                                         f'one segment fails: {why}')
         return [first, second]
+    split_by_meeting = len(halves)
     # Then fixed via points; in minimal mode only where the minimal solve is a closed
     # form. The halves of a numerical one rarely have real solutions (in a one-off
     # trial, a total-degree homotopy found none for any of 30 such solves that failed
@@ -395,13 +399,19 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
                                       allow_fold)
             second = _accepted_segment(chart, w, q, mode, hitch_length, deadline, za, floor,
                                        allow_fold)
-        except UnreachableError:
+        except UnreachableError as exc:
+            halves.append(str(exc))
             continue
         first.reason = second.reason = (f'via point in chart {chart.pattern} because one '
                                         f'segment fails: {why}')
         return [first, second]
+    tried = f'{len(halves) - split_by_meeting} via points tried'
+    if mode == 'minimal':
+        tried = f'{split_by_meeting} meeting points and ' + tried
+    if halves:
+        tried += f', the first failing because {halves[0]}'
     raise UnreachableError(f'no single segment or via point reaches the goal in chart '
-                           f'{chart.pattern}: {why}')
+                           f'{chart.pattern}: {why} ({tried})')
 
 
 def _check_margin(chart: Chart, trajectory: KRTrajectory, floor: float) -> float:
@@ -484,6 +494,31 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                     f'{count} segments')
 
 
+def _failure_cause(reason: str) -> str:
+    """Return what failed in a span (a via-point failure's first cause, else the reason)."""
+    return reason.split(': ', 1)[1] if reason.startswith('no single segment') else reason
+
+
+def _failure_summary(failures: list[str]) -> str:
+    """Summarise the span failures of a chain search by kind, most frequent first.
+
+    Failures of one kind differ only in their numbers and chart names. Returns '' for
+    a single failure; otherwise '; N spans failed, most often: k x <the first cause of
+    that kind>; …' for the three most frequent kinds.
+    """
+    if len(failures) < 2:
+        return ''
+    kinds: dict[str, list[str]] = {}
+    for reason in failures:
+        cause = _failure_cause(reason)
+        kind = re.sub(r'[-+]?\d[\d.]*(e[-+]?\d+)?', '#',
+                      re.sub(r'\b(tan|cot)(,[RS])*', 'chart', cause))
+        kinds.setdefault(kind, []).append(cause)
+    ranked = sorted(kinds.values(), key=len, reverse=True)[:3]
+    parts = [f'{len(group)} x {group[0]}' for group in ranked]
+    return f'; {len(failures)} spans failed, most often: ' + '; '.join(parts)
+
+
 def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                deadline: float, allow_fold: bool, budget: list[int], failures: list[str]
                ) -> list[_Piece]:
@@ -497,9 +532,12 @@ def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
             why = str(exc)
     failures.append(why)
     # Splitting turns one span into two: it needs one more span of the budget.
-    if budget[0] < 2 or time.perf_counter() > deadline:
+    out_of_time = time.perf_counter() > deadline
+    if budget[0] < 2 or out_of_time:
+        limit = 'time limit' if out_of_time else 'chain limit'
         raise UnreachableError(f'goal not reached within the chain limit and the time '
-                               f'limit: {failures[0]}')
+                               f'limit (the {limit} stopped the search): {failures[0]}'
+                               f'{_failure_summary(failures)}')
     budget[0] -= 1
     middle = _way_points(za, zb, 2)[1]
     first = _plan_span(za, middle, mode, hitch_length, deadline, allow_fold, budget, failures)
