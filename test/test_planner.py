@@ -400,10 +400,11 @@ def test_a_failed_chain_says_which_limit_stopped_it_and_why_its_spans_failed():
         plan(start, goal, mode='minimal', duration=1.0, max_charts=2)
     text = str(caught.value)
     assert text.startswith('goal not reached within the chain limit and the time limit '
-                           '(the chain limit stopped the search): no single chart contains '
-                           'both start and goal; 2 spans failed, most often: 1 x ')
+                           '(the chain limit stopped the search); 2 spans failed, the first '
+                           'because no single chart contains both start and goal; most '
+                           'often: 1 x ')
     # The span planned in a chart reports what its single segment and its splits did.
-    assert re.search(r'\(\d+ meeting points and \d+ via points tried, the first failing '
-                     r'because [a-z]', text)
+    assert re.search(r'\((\d+ via points|no via points \(numerical minimal solve\)) and '
+                     r'\d+ meeting points tried, the first failing because [a-z]', text)
     with pytest.raises(UnreachableError, match=r'the time limit stopped the search'):
         plan(start, goal, mode='minimal', duration=1.0, time_limit=1e-3)

@@ -157,7 +157,8 @@ def test_reachable_goals_are_solved(flags):
             sols = solve_minimal(flags, p, q, seeds=64, time_limit=5.0, max_solutions=1)
         except UnreachableError as exc:
             best = re.search(r'best relative residual ([0-9.e+-]+) >', str(exc))
-            assert len(flags) == 5 and best and float(best.group(1)) <= 1e-8, str(exc)
+            assert flags == (False, True, False, True, True), str(exc)
+            assert best and float(best.group(1)) <= 1e-8, str(exc)
             return
     else:
         sols = solve_minimal(flags, p, q)

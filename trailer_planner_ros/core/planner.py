@@ -48,6 +48,7 @@ from __future__ import annotations
 import math
 import re
 import time
+from typing import Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -219,12 +220,17 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     those of the minimal solve. Raises UnreachableError when there is none.
     """
     flags = chart.pattern.singular
-    try:
-        solutions = solve_minimal(flags, p, q, time_limit=max(1e-3, min(
-            0.5, deadline - time.perf_counter())))
-        minimal_error = None
-    except UnreachableError as exc:
-        solutions, minimal_error = [], exc
+    solutions: list = []
+    minimal_error: UnreachableError | None = None
+    # A closed form lists every minimal solution cheaply; a numerical solve is skipped
+    # when exact controls are already known (it would cost a Newton search for at best
+    # one more candidate).
+    if not (known and minimal_structure(flags).method == 'newton'):
+        try:
+            solutions = solve_minimal(flags, p, q, time_limit=max(1e-3, min(
+                0.5, deadline - time.perf_counter())))
+        except UnreachableError as exc:
+            minimal_error = exc
     controls = [solution.controls for solution in solutions]
     methods = [solution.method for solution in solutions]
     for extra in known:
@@ -360,58 +366,59 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
     except UnreachableError as exc:
         why = str(exc)
     flags = chart.pattern.singular
-    # Minimal mode first tries meeting points: two minimal segments that are exact by
-    # construction (they reach what one segment cannot: the abnormal case, a negative
-    # discriminant, a system without real solutions); each half is still checked like
-    # any segment. (The gentle mode makes its own seeds exact and keeps the fixed via
-    # points below.)
-    meetings = []
-    if mode == 'minimal':
-        meetings = meeting_points(flags, p, q, time_limit=max(1e-3, min(
-            1.0, deadline - time.perf_counter())))
-    halves: list[str] = []  # why each tried split failed
-    for meeting in meetings:
-        if time.perf_counter() > deadline:
-            break
-        try:
-            first = _accepted_segment(chart, p, meeting.point, mode, hitch_length, deadline,
-                                      za, floor, allow_fold, (meeting.first,))
-            second = _accepted_segment(chart, meeting.point, q, mode, hitch_length, deadline,
-                                       za, floor, allow_fold, (meeting.second,))
-        except UnreachableError as exc:
-            halves.append(str(exc))
-            continue
-        first.reason = second.reason = (f'meeting point in chart {chart.pattern} because '
-                                        f'one segment fails: {why}')
-        return [first, second]
-    split_by_meeting = len(halves)
-    # Then fixed via points; in minimal mode only where the minimal solve is a closed
-    # form. The halves of a numerical one rarely have real solutions (in a one-off
-    # trial, a total-degree homotopy found none for any of 30 such solves that failed
-    # on the comparison's n = 3 cases), and each failure costs a full Newton search.
+    # Two kinds of split, each half checked like any segment:
+    # * fixed via points (:func:`_via_points`), tried in a fixed order;
+    # * in minimal mode, meeting points (:func:`.solver.meeting_points`): two minimal
+    #   segments, exact by construction (solved to a tenth of the tolerance, then
+    #   checked), that reach what one segment cannot (the abnormal case, a negative
+    #   discriminant, a system without real solutions).
+    # The gentle mode makes its own seeds exact and uses the fixed via points. The
+    # minimal mode tries them first where its solve is a closed form (cheap), then
+    # meeting points; where its solve is numerical it uses meeting points only: the
+    # halves at fixed via points rarely have real solutions (in a one-off trial, a
+    # total-degree homotopy found none for any of 30 such solves that failed on the
+    # comparison's n = 3 cases), and each failure costs a full Newton search.
     numerical = minimal_structure(flags).method == 'newton'
-    via = [] if mode == 'minimal' and numerical else _via_points(flags, p, q)
-    for w in via:
+    use_via = mode != 'minimal' or not numerical
+    Known = tuple[PolynomialControls, ...]
+
+    def splits() -> Iterator[tuple[str, np.ndarray, Known, Known]]:
+        # Lazily: the meeting points are only searched once the via points failed.
+        if use_via:
+            for w in _via_points(flags, p, q):
+                yield 'via', w, (), ()
+        if mode == 'minimal' and time.perf_counter() <= deadline:
+            for meeting in meeting_points(flags, p, q, time_limit=max(1e-3, min(
+                    1.0, deadline - time.perf_counter()))):
+                yield 'meeting', meeting.point, (meeting.first,), (meeting.second,)
+
+    halves: list[str] = []  # why each tried split failed
+    tried = {'via': 0, 'meeting': 0}
+    for kind, w, known_first, known_second in splits():
         if time.perf_counter() > deadline:
             break
+        tried[kind] += 1
         try:
             first = _accepted_segment(chart, p, w, mode, hitch_length, deadline, za, floor,
-                                      allow_fold)
+                                      allow_fold, known_first)
             second = _accepted_segment(chart, w, q, mode, hitch_length, deadline, za, floor,
-                                       allow_fold)
+                                       allow_fold, known_second)
         except UnreachableError as exc:
             halves.append(str(exc))
             continue
-        first.reason = second.reason = (f'via point in chart {chart.pattern} because one '
+        label = 'via point' if kind == 'via' else 'meeting point'
+        first.reason = second.reason = (f'{label} in chart {chart.pattern} because one '
                                         f'segment fails: {why}')
         return [first, second]
-    tried = f'{len(halves) - split_by_meeting} via points tried'
+    counts = [f'{tried["via"]} via points' if use_via else
+              'no via points (numerical minimal solve)']
     if mode == 'minimal':
-        tried = f'{split_by_meeting} meeting points and ' + tried
+        counts.append(f'{tried["meeting"]} meeting points')
+    summary = ' and '.join(counts) + ' tried'
     if halves:
-        tried += f', the first failing because {halves[0]}'
+        summary += f', the first failing because {halves[0]}'
     raise UnreachableError(f'no single segment or via point reaches the goal in chart '
-                           f'{chart.pattern}: {why} ({tried})')
+                           f'{chart.pattern}: {why} ({summary})')
 
 
 def _check_margin(chart: Chart, trajectory: KRTrajectory, floor: float) -> float:
@@ -499,15 +506,23 @@ def _failure_cause(reason: str) -> str:
     return reason.split(': ', 1)[1] if reason.startswith('no single segment') else reason
 
 
-def _failure_summary(failures: list[str]) -> str:
-    """Summarise the span failures of a chain search by kind, most frequent first.
+def _short(text: str, limit: int = 300) -> str:
+    """Cut a reason to ``limit`` characters (an ellipsis marks the cut)."""
+    return text if len(text) <= limit else text[:limit - 1] + '…'
 
-    Failures of one kind differ only in their numbers and chart names. Returns '' for
-    a single failure; otherwise '; N spans failed, most often: k x <the first cause of
-    that kind>; …' for the three most frequent kinds.
+
+def _chain_failure(limit: str, failures: list[str]) -> str:
+    """Return the reason of a failed chain search: the limit that stopped it, then why.
+
+    One failed span: its reason. Several: their number, the first one's reason (why a
+    chain was needed), and the three most frequent kinds of cause (causes differ within
+    a kind only in numbers and chart names), each as 'k x <its first cause>', cut to
+    300 characters each.
     """
-    if len(failures) < 2:
-        return ''
+    head = (f'goal not reached within the chain limit and the time limit (the {limit} '
+            f'stopped the search)')
+    if len(failures) == 1:
+        return f'{head}: {failures[0]}'
     kinds: dict[str, list[str]] = {}
     for reason in failures:
         cause = _failure_cause(reason)
@@ -515,8 +530,9 @@ def _failure_summary(failures: list[str]) -> str:
                       re.sub(r'\b(tan|cot)(,[RS])*', 'chart', cause))
         kinds.setdefault(kind, []).append(cause)
     ranked = sorted(kinds.values(), key=len, reverse=True)[:3]
-    parts = [f'{len(group)} x {group[0]}' for group in ranked]
-    return f'; {len(failures)} spans failed, most often: ' + '; '.join(parts)
+    parts = '; '.join(f'{len(group)} x {_short(group[0])}' for group in ranked)
+    return (f'{head}; {len(failures)} spans failed, the first because '
+            f'{_short(failures[0])}; most often: {parts}')
 
 
 def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
@@ -535,9 +551,7 @@ def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     out_of_time = time.perf_counter() > deadline
     if budget[0] < 2 or out_of_time:
         limit = 'time limit' if out_of_time else 'chain limit'
-        raise UnreachableError(f'goal not reached within the chain limit and the time '
-                               f'limit (the {limit} stopped the search): {failures[0]}'
-                               f'{_failure_summary(failures)}')
+        raise UnreachableError(_chain_failure(limit, failures))
     budget[0] -= 1
     middle = _way_points(za, zb, 2)[1]
     first = _plan_span(za, middle, mode, hitch_length, deadline, allow_fold, budget, failures)

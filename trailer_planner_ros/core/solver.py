@@ -642,7 +642,8 @@ class MeetingPoint:
     first, second : PolynomialControls
         Minimal controls (u1 of degree n + 1, constant u2) of p → w and of w → q.
     residual : float
-        Relative end-point residual of the worse of the two segments.
+        Relative end-point residual of the second segment (the first ends at w by
+        definition of w).
     """
 
     point: np.ndarray
@@ -672,10 +673,11 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     Unknowns: minimal controls (a, b) from p and (a', b') from q, 2(n + 3) coefficients;
     equations: the N end points agree, x(1; p, a, b) = x(1; q, a', b'). The
     Levenberg–Marquardt-damped minimum-norm Gauss–Newton of :func:`project_to_endpoint`
-    solves them from seeds with b and b' of either sign (so neither segment is
-    abnormal). The meeting point w is the common end point; p → w uses (a, b), and
-    w → q the controls from q run backwards (:func:`reversed_controls`). Both segments
-    are checked with the plain end-point map.
+    solves them from seeds with b and b' away from 0, and solutions with |b| or |b'|
+    at the abnormal threshold of :func:`solve_minimal` are dropped. The meeting point w
+    is the end point of p → w under (a, b); w → q uses the controls from q run
+    backwards (:func:`reversed_controls`), and its end point is checked with the plain
+    end-point map against ``tolerance``.
 
     Parameters
     ----------
@@ -696,7 +698,7 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     Returns
     -------
     list of MeetingPoint
-        Possibly empty; in the order found (smaller seeds first).
+        Possibly empty; in the order of the seeds that found them.
 
     Raises
     ------
@@ -724,18 +726,20 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
         res = xa - xb
         return res, np.hstack([ja, -jb]), float(np.max(np.abs(res)))
 
-    # Seeds alternate u1 = 0 and pseudo-random u1 on both sides (larger after each
-    # round of offsets); u2 moves the u2-coordinate half-way from each end, plus a
-    # common offset of either sign, so that neither constant is near 0 (the abnormal
-    # case) whatever q_j* − p_j* is. Large constants make the system strongly
+    # Seeds alternate u1 = 0 and pseudo-random u1 of size 0.5 on both sides; u2 moves
+    # the u2-coordinate half-way from each end, plus a common offset (0, then ± 2, ± 0.5
+    # and ± 4 times the half-way step, at least 0.5), so that b = half + offset and
+    # b' = −half + offset stay away from 0 (the abnormal case); a seed with either
+    # below a quarter of that step is skipped. Large constants make the system strongly
     # nonlinear (x_j' = u2 · ∏ x_i), so the offsets stay on the scale of the motion.
     half = 0.5 * float(goal[jstar] - start[jstar])
     unit = max(0.5, abs(half))
-    offsets = (0.0, 1.0, -1.0, 2.0, -2.0, 0.5, -0.5, 4.0, -4.0)
+    offsets = (0.0, 2.0, -2.0, 0.5, -0.5, 4.0, -4.0)
+    abnormal = 1e-9 * scale  # solve_minimal's default abnormal threshold
     # The two constants weigh 100 times more in the minimum-norm metric: steps then
-    # keep them near their seeds and bend u1 instead (on random refused goals of the
-    # n = 3 car-singular patterns this converged from 12 seeds for 21 of 24 goals,
-    # against 7 of 24 with equal weights).
+    # keep them near their seeds and bend u1 instead (in a one-off trial on random
+    # refused goals of the n = 3 car-singular patterns this converged from 12 seeds
+    # for 21 of 24 goals, against 7 of 24 with equal weights).
     root_w = np.ones(2 * m)
     root_w[[m - 1, 2 * m - 1]] = 10.0
     rng = np.random.default_rng(_MEETING_SEED)
@@ -745,18 +749,20 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
             if time.perf_counter() > deadline or len(found) >= count:
                 break
             offset = offsets[(k // 2) % len(offsets)] * unit
-            if abs(half) + abs(offset) == 0.0:
-                offset = unit
-            size = (0.0, 0.5)[k % 2] * (1 + k // (2 * len(offsets)))
-            v = rng.standard_normal(2 * m) * size
-            v[m - 1] = half + offset        # b: x_j* goes from p_j* to the meeting point
-            v[2 * m - 1] = -half + offset   # b': from q_j* to the meeting point
+            b, b_goal = half + offset, -half + offset
+            v = rng.standard_normal(2 * m) * (0.0, 0.5)[k % 2]
+            if min(abs(b), abs(b_goal)) < 0.25 * unit:
+                continue
+            v[m - 1] = b          # x_j* goes from p_j* to the meeting point
+            v[2 * m - 1] = b_goal  # and from q_j* to the meeting point
             # (A tenth of the tolerance: the second segment's end point is recomputed
             # from w, which adds its own rounding.)
             v, norm = _levenberg_marquardt(evaluate, v, root_w, max_iterations,
                                            0.1 * tolerance * scale, deadline)
             if not norm <= 0.1 * tolerance * scale or not np.all(np.isfinite(v)):
                 continue
+            if min(abs(v[m - 1]), abs(v[2 * m - 1])) <= abnormal:
+                continue  # a half drifted into the abnormal case
             first = PolynomialControls(v[:m - 1], v[m - 1:m])
             second = reversed_controls(PolynomialControls(v[m:2 * m - 1], v[2 * m - 1:]))
             # w is the end point of the first segment by definition; the second must
