@@ -377,6 +377,13 @@ def main(args: Optional[list] = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT shuts the context down while the executor may be taking a message,
+        # and rclpy then raises from inside the take ("Unable to convert call argument
+        # '0' to Python object"). Once the context is shut down that is the requested
+        # stop, not an error; while it is up, it is.
+        if rclpy.ok():
+            raise
     except ValueError as exc:
         print(f'trailer_simulator: {exc}', file=sys.stderr)
         code = 2
