@@ -17,11 +17,11 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    minimal solutions.
 4. **Via points.** When one segment cannot reach the goal (abnormal case b0 = 0,
    negative discriminant of the quadratic, a failed numerical solve) the segment is
-   split at intermediate KR points of the same chart. The minimal mode first tries
-   meeting points (:func:`.solver.meeting_points`: two minimal segments, from each
-   end, whose end points coincide, so both halves are exact by construction); then,
-   where the minimal solve is a closed form, and always in the gentle mode, fixed
-   via points tried in a fixed order.
+   split at intermediate KR points of the same chart: fixed via points tried in a
+   fixed order (gentle mode; minimal mode where its solve is a closed form), then in
+   minimal mode meeting points (:func:`.solver.meeting_points`: two minimal segments,
+   from each end, whose end points coincide, so both halves are exact by
+   construction), which replace the fixed via points where its solve is numerical.
 5. **Chains of charts.** When no chart contains both start and goal (θ0 across ±π/2
    between the tan and cot branches, a hitch angle past a sheet's boundary, large
    rotations), or when planning in the common chart fails, the straight line between
