@@ -397,7 +397,7 @@ def test_a_failed_chain_says_which_limit_stopped_it_and_why_its_spans_failed():
     start = [0.0, 0.0, 0.0, 1.7, 3.58, 3.07]
     goal = [0.5, -0.3, 0.2, -1.05, 0.63, 1.76]
     with pytest.raises(UnreachableError) as caught:
-        plan(start, goal, mode='minimal', duration=1.0, max_charts=2)
+        plan(start, goal, mode='minimal', duration=1.0, max_charts=2, route=False)
     text = str(caught.value)
     assert text.startswith('goal not reached within the chain limit and the time limit '
                            '(the chain limit stopped the search); 2 spans failed, the first '
@@ -407,4 +407,4 @@ def test_a_failed_chain_says_which_limit_stopped_it_and_why_its_spans_failed():
     assert re.search(r'\((\d+ via points|no via points \(numerical minimal solve\)) and '
                      r'\d+ meeting points tried, the first failing because [a-z]', text)
     with pytest.raises(UnreachableError, match=r'the time limit stopped the search'):
-        plan(start, goal, mode='minimal', duration=1.0, time_limit=1e-3)
+        plan(start, goal, mode='minimal', duration=1.0, time_limit=1e-3, route=False)

@@ -27,6 +27,15 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    rotations), or when planning in the common chart fails, the straight line between
    them in (ξ, θ0, hitch angles) is bisected: each half is planned the same way, and
    only a half that fails is split again (at most ``max_charts`` spans).
+5b. **The straightening route.** When the chain fails (with four or more trailers it
+   usually does: that line is no motion, and its pieces' KR coordinates are too far
+   apart for double precision), way points are taken on actual motions instead: the
+   car drives forward with its wheel straight from the start and from the goal until
+   both trains are straight (:mod:`.route`). The plan follows the start's motion, joins
+   the two straight trains (one span, bisected if needed), and follows the goal's
+   motion backwards. Each piece of a motion is its own KR controls fitted by
+   polynomials and corrected onto the exact end point (else planned like any span, and
+   halved along the motion where that fails).
 6. **Time scaling.** Each segment is planned on s ∈ [0, 1]; it executes on
    [t_k, t_k + T_k] with commands divided by T_k. T is given (shared between segments
    in proportion to their need), or the smallest that keeps |v1| ≤ max_yaw_rate and
@@ -61,9 +70,10 @@ from .kumpera_ruiz import u2_coordinate
 from .pattern import Pattern, validate_configuration
 from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
+from .route import drive_forward, forward_motion, forward_way_points
 from .segment import Segment, unit_commands, unit_effort
 from .sensitivity import closed_loop_gain
-from .solver import meeting_points, minimal_structure, solve_minimal
+from .solver import meeting_points, minimal_structure, project_to_endpoint, solve_minimal
 
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
            'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN']
@@ -91,6 +101,25 @@ ACCEPT_MARGIN = 1e-3
 #: chains refused for products of 1.3e5 to 8e7, all of them with every segment below
 #: the bound, the re-anchored closed loop reached the goal within 7e-12 to 2.5e-9.)
 MAX_CLOSED_LOOP_GAIN = 1e5
+
+#: Share of the time left that the chain of charts gets before the straightening route,
+#: by number of trailers: half up to three, a quarter from four on, where the chain rarely
+#: succeeds (9 of 100 four-trailer pairs of the 500-pair benchmark, none of five).
+_CHAIN_SHARE = (0.5, 0.5, 0.5, 0.5, 0.25)
+#: Travel between the straightening route's way points, in hitch lengths.
+_ROUTE_STEP = 0.5
+#: Largest hitch angle (rad) of a train the straightening route counts as straight.
+_ROUTE_STRAIGHT = 0.05
+#: Chebyshev points and degree of the fit of a forward motion's KR controls, and most
+#: Gauss–Newton steps of its correction onto the exact end point.
+_MOTION_NODES = 40
+_MOTION_DEGREE = 16
+_MOTION_ITERATIONS = 40
+#: Times a failing forward span of the straightening route may be halved, in depth.
+_ROUTE_SPLITS = 3
+#: Spans the middle of the straightening route (between the straightened trains) may be
+#: bisected into.
+_ROUTE_MIDDLE_BUDGET = 8
 
 
 class _Piece:
@@ -477,17 +506,33 @@ def _way_points(za: np.ndarray, zb: np.ndarray, pieces: int) -> list[np.ndarray]
 
 
 def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
-               deadline: float, max_pieces: int, allow_fold: bool
+               deadline: float, max_pieces: int, allow_fold: bool, route: bool = True
                ) -> tuple[list[_Piece], str]:
     """Plan from za to zb: in one chart if possible, else through a chain of charts.
 
     The chain bisects the straight line in (ξ, θ0, hitch angles) recursively: a span
     that no chart covers, or that fails in its chart, is split at its midpoint, and
     only the failing halves are split again (at most ``max_pieces`` spans in all).
+    When that fails and ``route`` is set, the straightening route (:func:`_plan_route`)
+    is tried: the chain gets its share of the time left (:data:`_CHAIN_SHARE`), the route
+    the rest.
     """
     budget = [max_pieces]
     failures: list[str] = []
-    pieces = _plan_span(za, zb, mode, hitch_length, deadline, allow_fold, budget, failures)
+    now = time.perf_counter()
+    share = _CHAIN_SHARE[min(za.size - 3, len(_CHAIN_SHARE) - 1)]
+    chain_deadline = now + share * (deadline - now) if route and za.size > 3 else deadline
+    try:
+        pieces = _plan_span(za, zb, mode, hitch_length, chain_deadline, allow_fold, budget,
+                            failures)
+    except UnreachableError as exc:
+        if not (route and za.size > 3):
+            raise
+        try:
+            return _plan_route(za, zb, mode, hitch_length, deadline, allow_fold, str(exc))
+        except UnreachableError as route_exc:
+            raise UnreachableError(f'{exc}; then the straightening route failed: '
+                                   f'{route_exc}') from None
     charts = [pieces[0].chart]
     for piece in pieces[1:]:
         if piece.chart is not charts[-1]:
@@ -499,6 +544,132 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     patterns = ' -> '.join(str(c.pattern) for c in charts)
     return pieces, (f'chain of {len(charts)} charts ({patterns}) because {failures[0]}; '
                     f'{count} segments')
+
+
+def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
+                deadline: float, allow_fold: bool, why: str) -> tuple[list[_Piece], str]:
+    """Plan along the straightening route: way points on feasible forward motions.
+
+    Step 1: the way points of the car driving forward with its wheel straight from za,
+    and from zb, every :data:`_ROUTE_STEP` of travel until each train is straight
+    (:func:`.route.forward_way_points`). A motion that folds a hitch (through ±π) is
+    refused: no chart holds a fold, so no span could follow it.
+    Step 2: the spans start → straightened start (pieces of the start's motion),
+    straightened start → straightened goal (one span between two almost straight
+    trains, bisected at most into :data:`_ROUTE_MIDDLE_BUDGET` spans), straightened goal
+    → goal (pieces of the goal's motion, run backwards).
+    Step 3: each piece of a motion by :func:`_plan_forward_span` (in minimal mode
+    whatever ``mode``), the middle span in ``mode`` like a chain's span.
+    """
+    ahead_a = forward_way_points(za, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
+    ahead_b = forward_way_points(zb, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
+    for name, ahead in (('start', ahead_a), ('goal', ahead_b)):
+        if ahead.fold_joint is not None:
+            raise UnreachableError(f'driving forward from the {name} folds joint '
+                                   f'{ahead.fold_joint} (its hitch angle passes +-pi), and '
+                                   f'no chart holds a fold')
+    # (a, b, reverse): a span from a to b, or with ``reverse`` from b back to a, where b
+    # is a's forward motion by _ROUTE_STEP (None: the middle, a chain between two trains).
+    spans: list[tuple[np.ndarray, np.ndarray, bool | None]] = []
+    spans += [(a, b, False) for a, b in zip(ahead_a.points[:-1], ahead_a.points[1:])]
+    spans.append((ahead_a.points[-1], ahead_b.points[-1], None))
+    spans += [(a, b, True) for a, b in zip(ahead_b.points[-2::-1], ahead_b.points[:0:-1])]
+    # The goal's forward motion starts at zb itself, so the route ends exactly there.
+    pieces: list[_Piece] = []
+    failures: list[str] = []
+    for k, (a, b, reverse) in enumerate(spans):
+        try:
+            if reverse is None:
+                if configuration_error(a, b) > 0.0:
+                    pieces += _plan_span(a, b, mode, hitch_length, deadline, allow_fold,
+                                         [_ROUTE_MIDDLE_BUDGET], failures)
+            else:
+                # Minimal mode whatever the plan's mode: the pieces follow a motion
+                # already, and a gentle solve of each (about a second for four
+                # trailers) would not fit in the time limit.
+                pieces += _plan_forward_span(a, b, _ROUTE_STEP, reverse, _ROUTE_SPLITS,
+                                             'minimal', hitch_length, deadline, allow_fold,
+                                             failures)
+        except UnreachableError as exc:
+            where = 'the middle' if reverse is None else (
+                'forward from the start' if not reverse else 'backward to the goal')
+            raise UnreachableError(f'span {k + 1} of {len(spans)} ({where}; forward '
+                                   f'{ahead_a.distance:g} from the start, '
+                                   f'{ahead_b.distance:g} from the goal): {exc}') from None
+    return pieces, (f'straightening route of {len(spans)} spans (forward '
+                    f'{ahead_a.distance:g} hitch lengths from the start, '
+                    f'{ahead_b.distance:g} to the goal), {len(pieces)} segments, because '
+                    f'the chain failed: {_short(why)}')
+
+
+def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
+                       splits: int, mode: str, hitch_length: float, deadline: float,
+                       allow_fold: bool, failures: list[str]) -> list[_Piece]:
+    """Plan from a to b (b = a driven forward by ``distance``), or back from b to a.
+
+    First the motion itself made exact (:func:`_motion_piece`); where that fails, the
+    span is halved at the true midpoint of the motion (not of the straight line, which
+    is no motion), at most ``splits`` times in depth; where the halves fail too, the
+    span is planned like a chain's span (minimal solve, via and meeting points).
+    """
+    try:
+        return [_motion_piece(a, b, distance, reverse, hitch_length, allow_fold)]
+    except UnreachableError as exc:
+        failures.append(str(exc))
+    if splits > 0 and time.perf_counter() <= deadline:
+        middle = drive_forward(a, 0.5 * distance)
+        halves = [(a, middle), (middle, b)]
+        if reverse:
+            halves.reverse()
+        try:
+            out: list[_Piece] = []
+            for first, second in halves:
+                out += _plan_forward_span(first, second, 0.5 * distance, reverse,
+                                          splits - 1, mode, hitch_length, deadline,
+                                          allow_fold, failures)
+            return out
+        except UnreachableError:
+            pass
+    za, zb = (b, a) if reverse else (a, b)
+    return _plan_span(za, zb, mode, hitch_length, deadline, allow_fold, [1], failures)
+
+
+def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
+                  hitch_length: float, allow_fold: bool) -> _Piece:
+    """Return the segment that follows the forward motion from a to b (or back), made exact.
+
+    Step 1: the chart of the span (based at its start) and the motion's KR controls at
+    Chebyshev points: with v1 = 0 and v2 = ±distance, u1 = η v2 and u2 = μ v2. Step 2:
+    their Chebyshev interpolants of degree :data:`_MOTION_DEGREE` (u1 and u2, so the
+    quadratures stay polynomial), which end near the span's end. Step 3: the minimum-norm
+    Gauss–Newton correction onto the exact end point (:func:`.solver.project_to_endpoint`,
+    relative residual ≤ 1e-12). Step 4: the checks of any segment (fold, margin, gain).
+    """
+    za, zb = (b, a) if reverse else (a, b)
+    chart = select_chart(za, zb)
+    if chart is None:
+        raise UnreachableError('no single chart contains both ends of a span of the motion')
+    flags = chart.pattern.singular
+    nodes = 0.5 - 0.5 * np.cos(np.pi * (np.arange(_MOTION_NODES) + 0.5) / _MOTION_NODES)
+    try:
+        zeta = forward_motion(a, distance, nodes, reverse)
+        _, eta, mu = chart.feedback(zeta)
+        speed = -distance if reverse else distance
+        u1 = np.polynomial.chebyshev.chebfit(2.0 * nodes - 1.0, eta * speed, _MOTION_DEGREE)
+        u2 = np.polynomial.chebyshev.chebfit(2.0 * nodes - 1.0, mu * speed, _MOTION_DEGREE)
+        p, q = chart.phi(za), chart.phi(zb)
+        controls = project_to_endpoint(flags, p, q, PolynomialControls(u1, u2),
+                                       max_iterations=_MOTION_ITERATIONS)
+        trajectory = kr_trajectory(flags, p, controls)
+    except (ChartDomainError, ConfigurationError, PlanningError, np.linalg.LinAlgError) as exc:
+        raise UnreachableError(f'the motion in chart {chart.pattern} could not be made exact: '
+                               f'{exc}') from None
+    floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(chart.margins(np.stack([za, zb])))))
+    if not allow_fold:
+        _check_no_fold(chart, trajectory, za)
+    margin = _check_margin(chart, trajectory, floor)
+    gain = _check_gain(chart, trajectory)
+    return _Piece(chart, trajectory, '', 'motion', gain, margin)
 
 
 def _failure_cause(reason: str) -> str:
@@ -564,7 +735,7 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
          mode: str = 'gentle', duration: float | None = None,
          max_speed: float | None = None, max_yaw_rate: float | None = None,
          hitch_length: float = 1.0, time_limit: float = 10.0, max_charts: int = 8,
-         allow_fold: bool = True) -> Plan:
+         allow_fold: bool = True, route: bool = True) -> Plan:
     """Plan an exact motion of the n-trailer from ``start`` to ``goal``.
 
     Parameters
@@ -594,6 +765,13 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         paper's own Figure 1 and 2 plans do). Charts are always chosen so that start
         and goal are joined without a fold when possible; with ``False`` a path that
         folds is rejected and via points or chains are tried instead.
+    route : bool
+        Whether to try the straightening route when the chain of charts fails: the car
+        drives forward with its wheel straight from the start and from the goal until
+        both trains are straight, and the plan follows those motions (the goal's one
+        backwards) with short segments (:func:`_plan_route`). Such a plan has tens of
+        segments and drives several train lengths; the chain then gets half the time
+        limit (a quarter from four trailers on).
 
     Returns
     -------
@@ -635,6 +813,8 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     budget = _positive(time_limit, 'time_limit', 's', required=True)
     if not isinstance(allow_fold, (bool, np.bool_)):
         raise ConfigurationError(f'allow_fold must be True or False, got {allow_fold!r}')
+    if not isinstance(route, (bool, np.bool_)):
+        raise ConfigurationError(f'route must be True or False, got {route!r}')
     assert budget is not None
     if total is None and (speed is None or yaw is None):
         raise ConfigurationError('give a duration, or both max_speed and max_yaw_rate to '
@@ -657,7 +837,7 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         raise UnreachableError('start and goal are the same configuration: nothing to plan '
                                '(a zero-length plan has no duration)')
     pieces, reason = _plan_unit(unit_start, unit_goal, mode, length, deadline, max_charts,
-                                bool(allow_fold))
+                                bool(allow_fold), bool(route))
 
     # Step 6: time scaling.
     peaks = []

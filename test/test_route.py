@@ -1,0 +1,117 @@
+"""Tests of the straightening route's way points (core/route.py) and its use by the planner."""
+
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+
+from trailer_planner_ros.core import ConfigurationError, UnreachableError, execute, plan
+from trailer_planner_ros.core.planner import configuration_error
+from trailer_planner_ros.core.route import drive_forward, forward_way_points
+
+
+def _configuration(theta0, hitch):
+    return np.concatenate([[0.3, -0.2, theta0], theta0 + np.cumsum(hitch)])
+
+
+@pytest.mark.parametrize('n', [1, 2, 3, 4, 5])
+def test_forward_way_points_follow_the_motion_and_end_straight(n):
+    rng = np.random.default_rng(40 + n)
+    zeta = _configuration(rng.uniform(-1, 1), rng.uniform(-1.4, 1.4, n))
+    path = forward_way_points(zeta, step=0.5, straight=0.05)
+    points = path.points
+    assert np.array_equal(points[0], zeta)
+    assert path.straightness <= 0.05
+    assert path.distance == pytest.approx(0.5 * (len(points) - 1))
+    assert path.fold_joint is None
+    # The car's wheel is straight: its heading never changes, and its axle (ξ plus one
+    # hitch length along each trailer's heading) moves by the step along it.
+    assert np.allclose(points[:, -1], zeta[-1], atol=1e-12)
+    bodies = points[:, 2:-1]
+    car = points[:, :2] + np.stack([np.sum(np.cos(bodies), axis=1),
+                                    np.sum(np.sin(bodies), axis=1)], axis=1)
+    step = np.linalg.norm(np.diff(car, axis=0), axis=1)
+    assert np.allclose(step, 0.5, atol=1e-6)
+    # Every way point is the motion from the one before (the same integration, restarted).
+    for a, b in zip(points[:-1], points[1:]):
+        assert np.allclose(drive_forward(a, 0.5), b, atol=1e-7)
+
+
+def test_forward_way_points_report_a_fold():
+    # Two trailers, both hitches past pi/2 in the same sense: driving forward swings
+    # joint 1 through pi before the train straightens.
+    path = forward_way_points(_configuration(0.0, [2.6, 1.25]), max_distance=12.0)
+    assert path.fold_joint == 1
+    # One trailer cannot fold forward: its hitch angle decays from 3 rad to straight.
+    single = forward_way_points(_configuration(0.0, [3.0]))
+    assert single.fold_joint is None and single.straightness <= 0.05
+
+
+def test_forward_way_points_stop_at_the_travel_limit():
+    path = forward_way_points(_configuration(0.0, [1.5, -1.5, 1.5]), max_distance=1.0)
+    assert path.distance == pytest.approx(1.0)
+    assert path.straightness > 0.05
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    ({'step': 0.0}, 'step must be a positive'),
+    ({'step': math.nan}, 'step must be a positive'),
+    ({'straight': -1.0}, 'straight must be a positive angle'),
+    ({'max_distance': math.inf}, 'max_distance must be positive and finite'),
+])
+def test_forward_way_points_refuse_bad_parameters(kwargs, match):
+    with pytest.raises(ConfigurationError, match=match):
+        forward_way_points(_configuration(0.0, [0.5, 0.5]), **kwargs)
+
+
+def test_forward_way_points_refuse_a_bad_configuration():
+    with pytest.raises(ConfigurationError, match='configuration'):
+        forward_way_points(np.array([0.0, math.nan, 0.0, 0.5]))
+    with pytest.raises(ConfigurationError, match='distance must be positive'):
+        drive_forward(_configuration(0.0, [0.5]), 0.0)
+
+
+def _benchmark_pair(n, index):
+    """Return pair ``index`` of n trailers of the 500-pair benchmark (bench_random_pairs)."""
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..', 'bench'))
+    from bench_random_pairs import pairs
+    case = [c for c in pairs(5 * (index + 1)) if c[1] == n][index]
+    return np.array(case[3]), np.array(case[4])
+
+
+# Pairs that no chain of charts along the straight line reaches within two charts: three
+# trailers folded past 90 degrees, and the fourth four-trailer pair of the benchmark. A
+# generous time limit: the chain stops at its chart limit, and the route is not raced.
+_THREE = ([0.0, 0.0, 0.0, 1.7, 3.58, 3.07], [0.5, -0.3, 0.2, -1.05, 0.63, 1.76])
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize('trailers, mode', [(3, 'minimal'), (4, 'minimal')])
+def test_the_planner_reaches_the_goal_through_the_straightening_route(trailers, mode):
+    start, goal = (np.array(v) for v in _THREE) if trailers == 3 else _benchmark_pair(4, 3)
+    with pytest.raises(UnreachableError, match='the chain limit stopped the search'):
+        plan(start, goal, mode=mode, duration=1.0, max_charts=2, route=False)
+    result = plan(start, goal, mode=mode, duration=1.0, max_charts=2, time_limit=120.0)
+    assert result.reason.startswith('straightening route of ')
+    assert len(result.segments) >= 10
+    assert configuration_error(result.segments[-1].configuration(
+        np.array(result.duration)), goal) <= 1e-9
+    trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
+    assert configuration_error(trajectory.final, goal) <= 1e-7
+
+
+@pytest.mark.parametrize('allow_fold', [False, True])
+def test_the_route_refuses_a_motion_that_folds(allow_fold):
+    # Driving forward from this two-trailer start folds joint 1 (see above).
+    start = _configuration(0.0, [2.6, 1.25])
+    goal = _configuration(0.5, [-2.0, -1.5])
+    with pytest.raises(UnreachableError, match='then the straightening route failed: driving '
+                       'forward from the start folds joint 1 .*no chart holds a fold'):
+        plan(start, goal, mode='minimal', duration=1.0, max_charts=2, allow_fold=allow_fold)
+
+
+def test_plan_refuses_a_route_flag_that_is_not_a_bool():
+    with pytest.raises(ConfigurationError, match='route must be True or False'):
+        plan([0, 0, 0, 0], [1, 0, 0, 0], duration=1.0, route='yes')
