@@ -26,11 +26,15 @@ __all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_eff
            'REANCHOR_ITERATIONS', 'REANCHOR_FALLBACK_TOLERANCE']
 
 #: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
-#: converges in one or two).
-REANCHOR_ITERATIONS = 20
+#: converges in one or two; a straightening route's motion segment, u1 and u2 of degree
+#: 16, once needed more than 20 to reach the fallback tolerance, and did within 40).
+REANCHOR_ITERATIONS = 40
 #: Relative end-point residual a re-anchored segment is held to when 1e-12 is below
-#: the rounding of its end-point map: an error of this order at the segment's end.
-REANCHOR_FALLBACK_TOLERANCE = 1e-10
+#: the rounding of its end-point map: an error of this order at the segment's end, which
+#: the next segment's re-anchoring corrects. 1e-9: motion segments of the straightening
+#: route (u1 and u2 of degree 16) stalled between 1.2e-10 and 9.5e-10 in four closed-loop
+#: executions of four-trailer plans (one-off trials).
+REANCHOR_FALLBACK_TOLERANCE = 1e-9
 
 
 @functools.lru_cache(maxsize=32)
@@ -289,7 +293,7 @@ class Segment:
                                            max_iterations=REANCHOR_ITERATIONS)
         except PlanningError:
             # The rounding of a violent segment's end-point map can sit just above
-            # 1e-12 (2.6e-12 on one minimal plan of the comparison): accept 1e-10.
+            # 1e-12 (2.6e-12 on one minimal plan of the comparison): accept the fallback.
             controls = project_to_endpoint(flags, p, self.trajectory.end,
                                            self.trajectory.controls,
                                            max_iterations=REANCHOR_ITERATIONS,
