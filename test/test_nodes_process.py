@@ -8,6 +8,7 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
@@ -102,7 +103,15 @@ def test_nodes_as_processes_plan_and_execute(harness, processes):
         # configuration stream to pause for longer than the 0.5 s default.
         '-p', 'stale_timeout:=3.0')
     assert wait_until(lambda: configurations, 30), processes.output(sim)
-    response = harness.trigger(f'{ns}/trailer_planner/plan', timeout=60)
+    # This process hearing the simulator does not mean the planner process does yet:
+    # until it does, ~/plan answers NoConfiguration (correctly); ask again, bounded.
+    deadline = time.monotonic() + 30.0
+    while True:
+        response = harness.trigger(f'{ns}/trailer_planner/plan', timeout=60)
+        if response.success or '"NoConfiguration"' not in response.message \
+                or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
     assert response.success, response.message
     summary = json.loads(response.message)
 
