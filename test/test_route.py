@@ -3,6 +3,7 @@
 import math
 import os
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -115,3 +116,12 @@ def test_the_route_refuses_a_motion_that_folds(allow_fold):
 def test_plan_refuses_a_route_flag_that_is_not_a_bool():
     with pytest.raises(ConfigurationError, match='route must be True or False'):
         plan([0, 0, 0, 0], [1, 0, 0, 0], duration=1.0, route='yes')
+
+
+def test_the_route_keeps_to_the_time_limit():
+    start, goal = (np.array(v) for v in _THREE)
+    began = time.perf_counter()
+    with pytest.raises(UnreachableError, match='then the straightening route failed: the '
+                       'time limit stopped the straightening route after 0 of its'):
+        plan(start, goal, mode='minimal', duration=1.0, max_charts=2, time_limit=1e-3)
+    assert time.perf_counter() - began < 5.0

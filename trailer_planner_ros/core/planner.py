@@ -578,6 +578,9 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     pieces: list[_Piece] = []
     failures: list[str] = []
     for k, (a, b, reverse) in enumerate(spans):
+        if time.perf_counter() > deadline:
+            raise UnreachableError(f'the time limit stopped the straightening route after '
+                                   f'{k} of its {len(spans)} spans')
         try:
             if reverse is None:
                 if configuration_error(a, b) > 0.0:
@@ -616,7 +619,9 @@ def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: b
         return [_motion_piece(a, b, distance, reverse, hitch_length, allow_fold)]
     except UnreachableError as exc:
         failures.append(str(exc))
-    if splits > 0 and time.perf_counter() <= deadline:
+    if time.perf_counter() > deadline:
+        raise UnreachableError(f'time limit reached; {_short(failures[-1])}')
+    if splits > 0:
         middle = drive_forward(a, 0.5 * distance)
         halves = [(a, middle), (middle, b)]
         if reverse:
