@@ -558,8 +558,9 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     straightened start → straightened goal (one span between two almost straight
     trains, bisected at most into :data:`_ROUTE_MIDDLE_BUDGET` spans), straightened goal
     → goal (pieces of the goal's motion, run backwards).
-    Step 3: each piece of a motion by :func:`_plan_forward_span` (in minimal mode
-    whatever ``mode``), the middle span in ``mode`` like a chain's span.
+    Step 3: each piece of a motion by :func:`_plan_forward_span`, the middle span like a
+    chain's span, all in minimal mode whatever ``mode`` (``mode`` is unused: a route
+    plan is not a least-effort plan, and its reason says so).
     """
     ahead_a = forward_way_points(za, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
     ahead_b = forward_way_points(zb, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
@@ -582,14 +583,15 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
             raise UnreachableError(f'the time limit stopped the straightening route after '
                                    f'{k} of its {len(spans)} spans')
         try:
+            # Minimal mode whatever the plan's mode: the pieces of the motions follow a
+            # motion already, and gentle solves (seconds each for four trailers) did not
+            # fit in the 10 s limit (a comparison run with the middle in gentle mode
+            # planned none of 21 four-trailer cases).
             if reverse is None:
                 if configuration_error(a, b) > 0.0:
-                    pieces += _plan_span(a, b, mode, hitch_length, deadline, allow_fold,
+                    pieces += _plan_span(a, b, 'minimal', hitch_length, deadline, allow_fold,
                                          [_ROUTE_MIDDLE_BUDGET], failures)
             else:
-                # Minimal mode whatever the plan's mode: the pieces follow a motion
-                # already, and a gentle solve of each (about a second for four
-                # trailers) would not fit in the time limit.
                 pieces += _plan_forward_span(a, b, _ROUTE_STEP, reverse, _ROUTE_SPLITS,
                                              'minimal', hitch_length, deadline, allow_fold,
                                              failures)
@@ -599,7 +601,7 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
             raise UnreachableError(f'span {k + 1} of {len(spans)} ({where}; forward '
                                    f'{ahead_a.distance:g} from the start, '
                                    f'{ahead_b.distance:g} from the goal): {exc}') from None
-    return pieces, (f'straightening route of {len(spans)} spans (forward '
+    return pieces, (f'straightening route of {len(spans)} spans in minimal mode (forward '
                     f'{ahead_a.distance:g} hitch lengths from the start, '
                     f'{ahead_b.distance:g} to the goal), {len(pieces)} segments, because '
                     f'the chain failed: {_short(why)}')
