@@ -8,19 +8,19 @@ Pairs as in ``bench_planner.random_case``: n = 1..5 in turn, ξ in [−1, 1]², 
 singular locus (±π/2) at the start or at the goal; T = 1 s, L = 1 m. Each pair is
 planned (``plan(..., duration=1)``), then executed in closed loop on the original
 trailer equations (:func:`execute`, DOP853, rtol = atol = 1e-12). Reported per n: pairs
-planned, the error that made the others fail, the closed-loop final error
-distribution (max over coordinates), segment counts, the smallest chart margin and the
-planning CPU time. A plan that misses the bound is executed once more as a reference,
-with rtol = atol = 1e-13 and steps of at most 1 ms: where that run reaches the goal, the
-miss is the integrator's (its error estimate underrates the closed loop's sensitivity near
-a chart boundary), not the plan's. With ``--retry-limit S`` every pair of at most
-``--retry-trailers`` trailers that was not planned is planned once more with a time limit
-of S seconds (and ``--retry-charts`` charts), reported in its own column. By default only
-n ≤ 3 is retried, where the failures of the 10 s run are searches that ran out of time;
-``--retry-trailers 5`` retries every n (slow: each failing pair uses the whole limit).
-Writes ``<out>.md``
-(table) and ``<out>.json`` (every pair; a retried pair keeps its first record and adds
-``retry``).
+planned, the error that made the others fail, the closed-loop final error distribution
+(max over coordinates, angles modulo 2π), segment counts, the smallest chart margin and
+the planning CPU time. A plan that misses the bound is executed once more as a
+reference, with rtol = atol = 1e-13 and steps of at most 1 ms: where that run reaches
+the goal, the miss is the integrator's (its error estimate underrates the closed loop's
+sensitivity near a chart boundary), not the plan's. With ``--retry-limit S`` every pair
+of at most ``--retry-trailers`` trailers that was not planned is planned once more with
+a time limit of S seconds (and ``--retry-charts`` charts), reported in its own column.
+By default only n ≤ 3 is retried, where the failures of the 10 s run are searches that
+ran out of time; ``--retry-trailers 5`` retries every n (slow: each failing pair uses
+the whole limit). ``--redo-misses`` plans and executes again the pairs of ``<out>.json``
+that missed the bound, in place. Writes ``<out>.md`` (table) and ``<out>.json`` (every
+pair; a retried pair keeps its first record and adds ``retry``).
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_planner import random_case  # noqa: E402
 from trailer_planner_ros.core import TrailerPlannerError, execute, plan  # noqa: E402
+from trailer_planner_ros.core.planner import configuration_error  # noqa: E402
 
 MAX_TRAILERS = 5
 #: Largest accepted closed-loop final error (issue 3).
@@ -61,6 +62,11 @@ def pairs(count: int) -> list:
     return out
 
 
+def _error(final: np.ndarray, goal: list) -> float:
+    """Max-norm distance of two configurations: m, and rad modulo 2π (the same heading)."""
+    return configuration_error(np.asarray(final, dtype=float), np.asarray(goal, dtype=float))
+
+
 def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int = 8) -> dict:
     """Plan and execute one pair; return its record."""
     warnings.filterwarnings('ignore')
@@ -80,15 +86,14 @@ def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int = 8) -> 
                   effort=float(result.effort))
     try:
         final = execute(result).final
-        record['final_error'] = float(np.max(np.abs(np.asarray(final) - np.asarray(goal))))
+        record['final_error'] = _error(final, goal)
     except TrailerPlannerError as exc:
         record.update(final_error=float('inf'), execute_error=f'{type(exc).__name__}: {exc}')
     if record['final_error'] > ERROR_BOUND:
         try:
             final = execute(result, rtol=REFERENCE_TOLERANCE, atol=REFERENCE_TOLERANCE,
                             max_step=REFERENCE_MAX_STEP).final
-            record['reference_error'] = float(np.max(np.abs(np.asarray(final)
-                                                            - np.asarray(goal))))
+            record['reference_error'] = _error(final, goal)
         except TrailerPlannerError as exc:
             record.update(reference_error=float('inf'),
                           reference_execute_error=f'{type(exc).__name__}: {exc}')
@@ -182,7 +187,29 @@ def main() -> int:
                         help='retry only pairs with at most this many trailers')
     parser.add_argument('--rebuild', action='store_true',
                         help='rewrite <out>.md from <out>.json (keeps its machine line)')
+    parser.add_argument('--redo-misses', action='store_true',
+                        help='plan and execute again the pairs of <out>.json whose final '
+                             'error exceeds the bound (e.g. after a fix of the error '
+                             'measure), replacing their records, then rebuild')
     args = parser.parse_args()
+    if args.redo_misses:
+        with open(args.out + '.json', encoding='utf-8') as stream:
+            records = json.load(stream)
+        cases = pairs(len(records))
+        again = [k for k, r in enumerate(records)
+                 if r['planned'] and not r['final_error'] <= ERROR_BOUND]
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            redone = list(pool.map(run_pair, [cases[k] for k in again],
+                                   [args.mode] * len(again), [args.time_limit] * len(again)))
+        for k, record in zip(again, redone):
+            record['redone'] = True
+            if 'retry' in records[k]:
+                record['retry'] = records[k]['retry']
+            records[k] = record
+        print(f'redone {len(again)} pairs: {again}', file=sys.stderr)
+        with open(args.out + '.json', 'w', encoding='utf-8') as stream:
+            json.dump(records, stream, indent=1)
+        args.rebuild = True
     if args.rebuild:
         with open(args.out + '.json', encoding='utf-8') as stream:
             records = json.load(stream)
