@@ -97,6 +97,9 @@ def test_the_planner_reaches_the_goal_through_the_straightening_route(trailers, 
     result = plan(start, goal, mode=mode, duration=1.0, max_charts=2, time_limit=120.0)
     assert result.reason.startswith('straightening route of ')
     assert len(result.segments) >= 10
+    assert all(segment.reason for segment in result.segments)
+    assert any(segment.method == 'motion' and 'forward motion' in segment.reason
+               for segment in result.segments)
     assert configuration_error(result.segments[-1].configuration(
         np.array(result.duration)), goal) <= 1e-9
     trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)

@@ -592,9 +592,14 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                     pieces += _plan_span(a, b, 'minimal', hitch_length, deadline, allow_fold,
                                          [_ROUTE_MIDDLE_BUDGET], failures)
             else:
-                pieces += _plan_forward_span(a, b, _ROUTE_STEP, reverse, _ROUTE_SPLITS,
-                                             'minimal', hitch_length, deadline, allow_fold,
-                                             failures)
+                added = _plan_forward_span(a, b, _ROUTE_STEP, reverse, _ROUTE_SPLITS,
+                                           'minimal', hitch_length, deadline, allow_fold,
+                                           failures)
+                for piece in added:
+                    piece.reason = piece.reason or (
+                        'straightening route: the goal\'s forward motion, backwards'
+                        if reverse else 'straightening route: the start\'s forward motion')
+                pieces += added
         except UnreachableError as exc:
             where = 'the middle' if reverse is None else (
                 'forward from the start' if not reverse else 'backward to the goal')
