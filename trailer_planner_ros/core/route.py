@@ -152,8 +152,10 @@ def forward_way_points(zeta: np.ndarray, step: float = 0.5, straight: float = 0.
     z = z0
     travelled = 0.0
     while True:
-        hitch = np.diff(z[2:]) + offset
-        if n == 0 or float(np.max(np.abs(_wrap(hitch)))) <= straight or travelled >= limit:
+        # Straightness needs the hitch angles reduced to [−π, π) only; the continuous
+        # ones (with the offset) are for the fold test below.
+        if n == 0 or float(np.max(np.abs(_wrap(np.diff(z[2:]))))) <= straight \
+                or travelled >= limit:
             break
         solution = _integrate(z, step)
         # Step 2: a hitch that passes ±π on the way is a fold; keep its first joint.
