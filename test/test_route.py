@@ -10,7 +10,8 @@ import pytest
 
 from trailer_planner_ros.core import ConfigurationError, UnreachableError, execute, plan
 from trailer_planner_ros.core.planner import configuration_error
-from trailer_planner_ros.core.route import drive_forward, forward_way_points
+from trailer_planner_ros.core.route import (STEERING_GAIN, drive_forward, forward_curvature,
+                                            forward_motion, forward_way_points)
 
 
 def _configuration(theta0, hitch):
@@ -27,24 +28,44 @@ def test_forward_way_points_follow_the_motion_and_end_straight(n):
     assert path.straightness <= 0.05
     assert path.distance == pytest.approx(0.5 * (len(points) - 1))
     assert path.fold_joint is None
-    # The car's wheel is straight: its heading never changes, and its axle (ξ plus one
-    # hitch length along each trailer's heading) moves by the step along it.
-    assert np.allclose(points[:, -1], zeta[-1], atol=1e-12)
-    bodies = points[:, 2:-1]
-    car = points[:, :2] + np.stack([np.sum(np.cos(bodies), axis=1),
-                                    np.sum(np.sin(bodies), axis=1)], axis=1)
-    step = np.linalg.norm(np.diff(car, axis=0), axis=1)
-    assert np.allclose(step, 0.5, atol=1e-6)
+    # The car follows the steering law: on a fine sampling of each step, its heading
+    # turns at κ(ζ) per unit travel and its axle (ξ plus one hitch length along each
+    # trailer's heading) moves at unit speed.
+    s = np.linspace(0.0, 1.0, 2001)
+    for a in points[:-1]:
+        motion = forward_motion(a, 0.5, s)
+        travel = 0.5 * s
+        turn = np.gradient(motion[:, -1], travel)
+        assert np.allclose(turn[5:-5], forward_curvature(motion)[5:-5], atol=1e-4)
+        bodies = motion[:, 2:-1]
+        car = motion[:, :2] + np.stack([np.sum(np.cos(bodies), axis=1),
+                                        np.sum(np.sin(bodies), axis=1)], axis=1)
+        speed = np.linalg.norm(np.gradient(car, travel, axis=0), axis=1)
+        assert np.allclose(speed[5:-5], 1.0, atol=1e-4)
     # Every way point is the motion from the one before (the same integration, restarted).
     for a, b in zip(points[:-1], points[1:]):
         assert np.allclose(drive_forward(a, 0.5), b, atol=1e-7)
 
 
+def test_forward_curvature_steers_towards_the_mean_heading():
+    zeta = _configuration(0.2, [0.4, -0.1, 0.9])
+    mean = np.mean(zeta[2:-1])
+    assert forward_curvature(zeta) == pytest.approx(-STEERING_GAIN * (zeta[-1] - mean))
+    # Continuous angles: a car wound once more around than its trailers is unwound.
+    wound = zeta.copy()
+    wound[-1] += 2.0 * math.pi
+    assert forward_curvature(wound) == pytest.approx(forward_curvature(zeta)
+                                                     - 2.0 * math.pi * STEERING_GAIN)
+
+
 def test_forward_way_points_report_a_fold():
-    # Two trailers, both hitches past pi/2 in the same sense: driving forward swings
-    # joint 1 through pi before the train straightens.
-    path = forward_way_points(_configuration(0.0, [2.6, 1.25]), max_distance=12.0)
+    # Three trailers, the last hitch nearly folded and the others bent the same way: the
+    # steering law cannot save it, and joint 1 swings through pi (the law folds none of
+    # the benchmark's configurations, whose hitch angles stay within 2 rad).
+    path = forward_way_points(_configuration(0.0, [-2.9, -1.4, -0.7]), max_distance=12.0)
     assert path.fold_joint == 1
+    # The same train with its last hitch bent less does not fold.
+    assert forward_way_points(_configuration(0.0, [-1.5, -1.4, -0.7])).fold_joint is None
     # One trailer cannot fold forward: its hitch angle decays from 3 rad to straight.
     single = forward_way_points(_configuration(0.0, [3.0]))
     assert single.fold_joint is None and single.straightness <= 0.05
@@ -108,9 +129,9 @@ def test_the_planner_reaches_the_goal_through_the_straightening_route(trailers, 
 
 @pytest.mark.parametrize('allow_fold', [False, True])
 def test_the_route_refuses_a_motion_that_folds(allow_fold):
-    # Driving forward from this two-trailer start folds joint 1 (see above).
-    start = _configuration(0.0, [2.6, 1.25])
-    goal = _configuration(0.5, [-2.0, -1.5])
+    # Driving forward from this three-trailer start folds joint 1 (see above).
+    start = _configuration(0.0, [-2.9, -1.4, -0.7])
+    goal = _configuration(0.5, [2.0, 1.5, -0.5])
     with pytest.raises(UnreachableError, match='then the straightening route failed: driving '
                        'forward from the start folds joint 1 .*no chart holds a fold'):
         plan(start, goal, mode='minimal', duration=1.0, max_charts=2, allow_fold=allow_fold)

@@ -271,6 +271,28 @@ def test_project_to_endpoint(flags):
     assert endpoint_residual(flags, p, q, weighted) <= 1e-12
 
 
+@pytest.mark.parametrize('flags', [(False, True), (True, False, True), (False,) * 5], ids=name)
+def test_project_to_endpoint_undamped_steps(flags):
+    """Plain Gauss–Newton steps first: a close guess converges in a few of them."""
+    rng = np.random.default_rng(19)
+    dim = len(flags) + 3
+    p = rng.normal(size=dim)
+    truth = PolynomialControls(0.5 * rng.normal(size=dim + 3), [1.0, 0.2, -0.1])
+    q = endpoint(flags, p, truth)
+    guess = PolynomialControls(truth.u1 + 1e-4 * rng.normal(size=truth.u1.size),
+                               truth.u2 + 1e-4 * rng.normal(size=3))
+    # One damped step alone does not get there; six plain ones do, with no damped step.
+    with pytest.raises(PlanningError, match='did not converge'):
+        project_to_endpoint(flags, p, q, guess, max_iterations=1)
+    fixed = project_to_endpoint(flags, p, q, guess, max_iterations=1, undamped_steps=6)
+    assert endpoint_residual(flags, p, q, fixed) <= 1e-12
+    assert np.linalg.norm(fixed.vector - guess.vector) <= 10.0 * np.linalg.norm(
+        truth.vector - guess.vector)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ConfigurationError, match='undamped_steps must be an integer'):
+            project_to_endpoint(flags, p, q, guess, undamped_steps=bad)
+
+
 def test_project_to_endpoint_errors():
     """Projection failures and bad arguments are reported."""
     p, q = np.zeros(5), np.array([0.3, 0.2, -0.1, 1.0, 0.4])

@@ -30,10 +30,10 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
 5b. **The straightening route.** When the chain fails (with four or more trailers it
    usually does: that line is no motion, and its pieces' KR coordinates are too far
    apart for double precision), way points are taken on actual motions instead: the
-   car drives forward with its wheel straight from the start and from the goal until
-   both trains are straight (:mod:`.route`). The plan follows the start's motion, joins
-   the two straight trains (one span, bisected if needed), and follows the goal's
-   motion backwards. Each piece of a motion is its own KR controls fitted by
+   car drives forward, steering towards its trailers' mean heading, from the start and
+   from the goal until both trains are straight (:mod:`.route`). The plan follows the
+   start's motion, joins the two straight trains (one span, bisected if needed), and
+   follows the goal's motion backwards. Each piece of a motion is its own KR controls fitted by
    polynomials and corrected onto the exact end point (else planned like any span, and
    halved along the motion where that fails).
 6. **Time scaling.** Each segment is planned on s ∈ [0, 1]; it executes on
@@ -70,7 +70,7 @@ from .kumpera_ruiz import u2_coordinate
 from .pattern import Pattern, validate_configuration
 from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
-from .route import drive_forward, forward_motion, forward_way_points
+from .route import drive_forward, forward_curvature, forward_motion, forward_way_points
 from .segment import Segment, unit_commands, unit_effort
 from .sensitivity import closed_loop_gain
 from .solver import meeting_points, minimal_structure, project_to_endpoint, solve_minimal
@@ -115,6 +115,8 @@ _ROUTE_STRAIGHT = 0.05
 _MOTION_NODES = 40
 _MOTION_DEGREE = 16
 _MOTION_ITERATIONS = 40
+#: Plain Gauss–Newton steps tried first (see :func:`.solver.project_to_endpoint`).
+_MOTION_UNDAMPED_STEPS = 6
 #: Times a failing forward span of the straightening route may be halved, in depth.
 _ROUTE_SPLITS = 3
 #: Spans the middle of the straightening route (between the straightened trains) may be
@@ -550,8 +552,9 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                 deadline: float, allow_fold: bool, why: str) -> tuple[list[_Piece], str]:
     """Plan along the straightening route: way points on feasible forward motions.
 
-    Step 1: the way points of the car driving forward with its wheel straight from za,
-    and from zb, every :data:`_ROUTE_STEP` of travel until each train is straight
+    Step 1: the way points of the car driving forward (steered towards its trailers'
+    mean heading, :func:`.route.forward_curvature`) from za, and from zb, every
+    :data:`_ROUTE_STEP` of travel until each train is straight
     (:func:`.route.forward_way_points`). A motion that folds a hitch (through ±π) is
     refused: no chart holds a fold, so no span could follow it.
     Step 2: the spans start → straightened start (pieces of the start's motion),
@@ -651,7 +654,8 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
     """Return the segment that follows the forward motion from a to b (or back), made exact.
 
     Step 1: the chart of the span (based at its start) and the motion's KR controls at
-    Chebyshev points: with v1 = 0 and v2 = ±distance, u1 = η v2 and u2 = μ v2. Step 2:
+    Chebyshev points: with v2 = ±distance and the steering law's v1 = κ(ζ) v2
+    (:func:`.route.forward_curvature`), u1 = (ν κ + η) v2 and u2 = μ v2. Step 2:
     their Chebyshev interpolants of degree :data:`_MOTION_DEGREE` (u1 and u2, so the
     quadratures stay polynomial), which end near the span's end. Step 3: the minimum-norm
     Gauss–Newton correction onto the exact end point (:func:`.solver.project_to_endpoint`,
@@ -665,13 +669,17 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
     nodes = 0.5 - 0.5 * np.cos(np.pi * (np.arange(_MOTION_NODES) + 0.5) / _MOTION_NODES)
     try:
         zeta = forward_motion(a, distance, nodes, reverse)
-        _, eta, mu = chart.feedback(zeta)
+        nu, eta, mu = chart.feedback(zeta)
         speed = -distance if reverse else distance
-        u1 = np.polynomial.chebyshev.chebfit(2.0 * nodes - 1.0, eta * speed, _MOTION_DEGREE)
+        # The steering law's yaw rate is v1 = κ(ζ) v2, so u1 = (ν κ + η) v2.
+        u1 = np.polynomial.chebyshev.chebfit(2.0 * nodes - 1.0,
+                                             (nu * forward_curvature(zeta) + eta) * speed,
+                                             _MOTION_DEGREE)
         u2 = np.polynomial.chebyshev.chebfit(2.0 * nodes - 1.0, mu * speed, _MOTION_DEGREE)
         p, q = chart.phi(za), chart.phi(zb)
         controls = project_to_endpoint(flags, p, q, PolynomialControls(u1, u2),
-                                       max_iterations=_MOTION_ITERATIONS)
+                                       max_iterations=_MOTION_ITERATIONS,
+                                       undamped_steps=_MOTION_UNDAMPED_STEPS)
         trajectory = kr_trajectory(flags, p, controls)
     except (ChartDomainError, ConfigurationError, PlanningError, np.linalg.LinAlgError) as exc:
         raise UnreachableError(f'the motion in chart {chart.pattern} could not be made exact: '
@@ -779,7 +787,8 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         folds is rejected and via points or chains are tried instead.
     route : bool
         Whether to try the straightening route when the chain of charts fails: the car
-        drives forward with its wheel straight from the start and from the goal until
+        drives forward (steered towards its trailers' mean heading) from the start and
+        from the goal until
         both trains are straight, and the plan follows those motions (the goal's one
         backwards) with short segments (:func:`_plan_route`). Such a plan has tens of
         segments and drives several train lengths; the chain then gets half the time

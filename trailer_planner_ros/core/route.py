@@ -10,9 +10,15 @@ does not cure it: the halves join configurations that no short motion joins eith
 
 Way points on an actual motion do not have this defect: consecutive points are joined
 by a short feasible path, so the KR coordinates between them change as little as the
-path is short. The motion used here is the one that needs no planning: the car drives
-forward with its wheel straight (v1 = 0, v2 = 1 on the unit model), and the trailers
-align behind it (forward motion is the stable direction of the n-trailer). A plan from
+path is short. The motion used here needs no planning: the car drives forward (v2 = 1 on
+the unit model) and steers towards the mean heading of its trailers, v1 = −k (θn − θ̄)
+with θ̄ = (θ0 + … + θ_{n−1}) / n (continuous angles) and k = :data:`STEERING_GAIN`, and
+the trailers align behind it (forward motion is the stable direction of the n-trailer).
+With the wheel held straight instead (v1 = 0), a strongly bent train often folds a hitch
+on the way: 27 of 200 random four-trailer and 51 of 200 five-trailer configurations of
+the issue's benchmark set (hitch angles in [−2, 2]); with this law none of them folds,
+and the trains are straight after 4 to 5 hitch lengths in the median instead of 7 to 8
+(measured; n = 1 … 3: none folds either). A plan from
 ``start`` to ``goal`` can then go start → (forward) → the straightened start → (a
 chain between two almost straight trains) → the straightened goal → (the goal's forward
 motion run backwards) → goal, every span a short one.
@@ -30,12 +36,18 @@ from .errors import ConfigurationError
 from .model import raw_velocity
 from .pattern import validate_configuration
 
-__all__ = ['ForwardPath', 'drive_forward', 'forward_way_points', 'forward_motion']
+__all__ = ['ForwardPath', 'STEERING_GAIN', 'drive_forward', 'forward_curvature',
+           'forward_way_points', 'forward_motion']
+
+#: Gain k of the forward steering law v1 = −k (θn − θ̄) v2 (1/hitch length). Measured on
+#: the 400 four- and five-trailer configurations above: k = 0 folds 78, k = 1 folds 16,
+#: k = 3 folds 1, k = 5 folds none.
+STEERING_GAIN = 5.0
 
 
 @dataclass(frozen=True)
 class ForwardPath:
-    """Way points of a forward motion with the car's wheel straight (unit model, L = 1).
+    """Way points of a forward motion under the steering law (unit model, L = 1).
 
     Attributes
     ----------
@@ -61,8 +73,27 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def forward_curvature(zeta: np.ndarray) -> np.ndarray:
+    """Return the yaw rate per unit speed of the forward steering law, v1 / v2.
+
+    κ(ζ) = −k (θn − θ̄), θ̄ the mean of θ0 … θ_{n−1} (continuous angles, not wrapped: a
+    train wound by more than π is unwound the way it is wound), k = :data:`STEERING_GAIN`.
+    A function of the configuration only, so the motion driven backwards (v2 < 0, v1 =
+    κ v2) retraces the forward one. ``zeta`` of shape (..., n + 3) with n ≥ 1; the result
+    of shape (...), in rad per hitch length.
+    """
+    z = np.asarray(zeta, dtype=float)
+    return -STEERING_GAIN * (z[..., -1] - np.mean(z[..., 2:-1], axis=-1))
+
+
+def _steered(y: np.ndarray) -> np.ndarray:
+    # The mean by a plain sum: np.mean costs several microseconds per call here.
+    mean = sum(y[2:-1]) / (y.size - 3) if y.size > 3 else y[-1]
+    return raw_velocity(y, -STEERING_GAIN * (y[-1] - mean), 1.0, 1.0)
+
+
 def _integrate(z: np.ndarray, distance: float):
-    solution = solve_ivp(lambda _t, y: raw_velocity(y, 0.0, 1.0, 1.0), (0.0, distance), z,
+    solution = solve_ivp(lambda _t, y: _steered(y), (0.0, distance), z,
                          method='DOP853', rtol=1e-9, atol=1e-9, dense_output=True)
     if not solution.success or not np.all(np.isfinite(solution.y)):
         raise ConfigurationError(f'forward motion from the configuration could not be '
@@ -71,7 +102,7 @@ def _integrate(z: np.ndarray, distance: float):
 
 
 def drive_forward(zeta: np.ndarray, distance: float) -> np.ndarray:
-    """Return the configuration after the car drives ``distance`` forward with v1 = 0.
+    """Return the configuration after the car drives ``distance`` forward, steered.
 
     Unit model (distance in hitch lengths, > 0); ``zeta`` and the result have shape
     (n + 3,), with continuous (unwrapped) angles.
@@ -109,7 +140,7 @@ def forward_motion(zeta: np.ndarray, distance: float, s: np.ndarray, reverse: bo
 
 def forward_way_points(zeta: np.ndarray, step: float = 0.5, straight: float = 0.05,
                        max_distance: float | None = None) -> ForwardPath:
-    """Drive forward with v1 = 0 from ``zeta`` until every hitch angle is below ``straight``.
+    """Drive forward from ``zeta``, steered, until every hitch angle is below ``straight``.
 
     Parameters
     ----------
@@ -146,7 +177,7 @@ def forward_way_points(zeta: np.ndarray, step: float = 0.5, straight: float = 0.
     offset = _wrap(start_hitch) - start_hitch  # continuous hitch angles, start in [−π, π)
 
     # Step 1: integrate forward in pieces of `step`, stopping once the train is straight.
-    # The car's speed is 1, so time is travel (the car's heading θn is constant).
+    # The car's speed is 1, so time is travel.
     points = [z0]
     fold_joint: int | None = None
     z = z0

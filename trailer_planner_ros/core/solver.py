@@ -787,7 +787,8 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
                         controls: PolynomialControls, *, max_iterations: int = 100,
                         tolerance: float = TOLERANCE,
                         weights: ArrayLike | None = None,
-                        time_limit: float | None = None) -> PolynomialControls:
+                        time_limit: float | None = None,
+                        undamped_steps: int = 0) -> PolynomialControls:
     """Correct controls by minimum-norm Gauss–Newton steps so that x(1) = q.
 
     The undamped step δ minimises Σ_k w_k δ_k² subject to J δ = q − x(1), with J the
@@ -812,6 +813,14 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
         Positive weights of the minimum-norm metric (default all 1).
     time_limit : float, optional
         Wall-time budget in s (default unbounded).
+    undamped_steps : int
+        Plain (undamped) minimum-norm Gauss–Newton steps tried first (≥ 0), for a guess
+        already close to the solution: where J has singular values far below its largest
+        (1e-8 against 1 along the forward motions of :func:`.planner._motion_piece`),
+        the damping keeps the residual in their directions for tens of steps, while the
+        plain steps converge quadratically (measured: 3e-9 to 1e-16 in three steps). The
+        best of them is kept when it meets the tolerance, else the damped iteration
+        starts from it.
 
     Returns
     -------
@@ -835,6 +844,10 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
     max_iterations = _check_positive_int(max_iterations, 'max_iterations')
     tolerance = _check_positive_float(tolerance, 'tolerance')
     deadline = time.perf_counter() + _check_positive_float(time_limit, 'time_limit', True)
+    if not (isinstance(undamped_steps, int) and not isinstance(undamped_steps, bool)
+            and undamped_steps >= 0):
+        raise ConfigurationError(f'undamped_steps must be an integer >= 0, got '
+                                 f'{undamped_steps!r}')
     dim = len(flags) + 3
     if controls.size < dim:
         raise ConfigurationError(
@@ -868,8 +881,13 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
     # Huge inputs overflow to non-finite values: the loop then stops and the
     # PlanningError below reports the residual.
     with np.errstate(all='ignore'):
-        vec, norm = _levenberg_marquardt(evaluate, vec, root_w, max_iterations,
-                                         tolerance * scale, deadline)
+        norm = math.inf
+        if undamped_steps:
+            vec, norm = _gauss_newton(evaluate, vec, root_w, undamped_steps,
+                                      tolerance * scale)
+        if not norm <= tolerance * scale:
+            vec, norm = _levenberg_marquardt(evaluate, vec, root_w, max_iterations,
+                                             tolerance * scale, deadline)
     rel = norm / scale
     if not rel <= tolerance:
         raise PlanningError(
@@ -880,6 +898,34 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
 
 
 _Evaluation = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, float]]
+
+
+def _gauss_newton(evaluate: _Evaluation, vec: np.ndarray, root_w: np.ndarray, steps: int,
+                  target: float) -> tuple[np.ndarray, float]:
+    """Undamped steps of :func:`project_to_endpoint`: the best iterate and its residual.
+
+    Not monotone (a step may raise the residual before the next one lands), so the best
+    iterate is kept; a non-finite iterate ends the steps.
+    """
+    res, jac, norm = evaluate(vec)
+    best, best_norm = vec, norm
+    for _ in range(steps):
+        if best_norm <= target:
+            break
+        scaled = jac / root_w
+        if not (np.all(np.isfinite(scaled)) and np.all(np.isfinite(res))):
+            break
+        try:
+            step_s = np.linalg.lstsq(scaled, -res, rcond=None)[0]
+        except np.linalg.LinAlgError:
+            break
+        vec = vec + step_s / root_w
+        res, jac, norm = evaluate(vec)
+        if not math.isfinite(norm):
+            break
+        if norm < best_norm:
+            best, best_norm = vec, norm
+    return best, best_norm
 
 
 def _levenberg_marquardt(evaluate: _Evaluation,
