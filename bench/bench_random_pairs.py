@@ -78,7 +78,11 @@ def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int = 8) -> 
         result = plan(start, goal, mode=mode, duration=1.0, time_limit=time_limit,
                       max_charts=max_charts)
     except TrailerPlannerError as exc:
-        record.update(planned=False, error=type(exc).__name__, reason=str(exc)[:300],
+        # The start and the end of a long reason: why a chain was needed, and where the
+        # last attempt (the straightening route) failed.
+        reason = str(exc)
+        reason = reason if len(reason) <= 600 else f'{reason[:300]} … {reason[-300:]}'
+        record.update(planned=False, error=type(exc).__name__, reason=reason,
                       cpu_s=time.process_time() - began)
         return record
     record.update(planned=True, cpu_s=time.process_time() - began,

@@ -10,8 +10,9 @@ import pytest
 
 from trailer_planner_ros.core import ConfigurationError, UnreachableError, execute, plan
 from trailer_planner_ros.core.planner import configuration_error
-from trailer_planner_ros.core.route import (STEERING_GAIN, drive_forward, forward_curvature,
-                                            forward_motion, forward_way_points)
+from trailer_planner_ros.core.route import (STEERING_GAIN, LineTracking, MeanHeading,
+                                            car_position, drive_forward, forward_curvature,
+                                            forward_motion, forward_way_points, track_line)
 
 
 def _configuration(theta0, hitch):
@@ -95,6 +96,67 @@ def test_forward_way_points_refuse_a_bad_configuration():
         drive_forward(_configuration(0.0, [0.5]), 0.0)
 
 
+def test_car_position_is_one_hitch_length_along_every_trailer():
+    zeta = _configuration(0.4, [0.3, -0.5])
+    bodies = zeta[2:-1]
+    expected = zeta[:2] + [np.sum(np.cos(bodies)), np.sum(np.sin(bodies))]
+    np.testing.assert_allclose(car_position(zeta), expected, atol=1e-15)
+    np.testing.assert_allclose(car_position(np.stack([zeta, zeta])), [expected] * 2,
+                               atol=1e-15)
+
+
+def test_line_tracking_steers_towards_the_line():
+    law = LineTracking((0.0, 0.0), 0.0, look_ahead=2.0, gain=3.0, max_curvature=5.0)
+    # A straight train heading along the line, its car 1 m to the left: it turns right
+    # (negative curvature), and the same train on the right turns left.
+    left = np.array([-3.0, 1.0, 0.0, 0.0, 0.0])
+    right = np.array([-3.0, -1.0, 0.0, 0.0, 0.0])
+    offset, along = law.offset_and_along(left)
+    assert offset == pytest.approx(1.0) and along == pytest.approx(-1.0)
+    assert law.curvature(left) == pytest.approx(-3.0 * math.atan(0.5))
+    assert law.curvature(right) == pytest.approx(3.0 * math.atan(0.5))
+    # Facing the other way, it turns as hard as allowed; the error is the larger of the
+    # offset and the worst heading difference.
+    back = np.array([-3.0, 1.0, math.pi - 0.1, math.pi - 0.1, math.pi - 0.1])
+    gentle = LineTracking((0.0, 0.0), 0.0, max_curvature=0.5)
+    assert abs(float(gentle.curvature(back))) == pytest.approx(0.5)
+    assert abs(float(gentle.curvature(left))) == pytest.approx(0.5)
+    assert law.error(left) == pytest.approx(1.0)
+    assert law.error(back) == pytest.approx(math.pi - 0.1)
+
+
+@pytest.mark.parametrize('n', [1, 3, 5])
+def test_track_line_ends_on_the_line(n):
+    rng = np.random.default_rng(70 + n)
+    # A straight train somewhere, facing anywhere; the line through the origin.
+    heading = rng.uniform(-math.pi, math.pi)
+    zeta = np.concatenate([rng.uniform(-5, 5, 2), np.full(n + 1, heading)])
+    law = LineTracking((0.0, 0.0), 0.3, max_curvature=1.0 / math.sqrt(n + 1))
+    path = track_line(zeta, law, step=2.0, tolerance=1e-2, behind=4.0)
+    end = path.points[-1]
+    assert path.fold_joint is None
+    assert law.error(end) <= 1e-2
+    assert law.offset_and_along(end)[1] >= -4.0
+    assert path.distance == pytest.approx(2.0 * (len(path.points) - 1))
+    # Every way point is the motion under the law from the one before.
+    for a, b in zip(path.points[:-1], path.points[1:]):
+        assert np.allclose(drive_forward(a, 2.0, law), b, atol=1e-7)
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    ({'step': -1.0}, 'step must be a positive'),
+    ({'tolerance': 0.0}, 'tolerance must be a positive'),
+    ({'behind': -1.0}, 'behind must be a number >= 0'),
+    ({'max_distance': 0.0}, 'max_distance must be positive and finite'),
+])
+def test_track_line_refuses_bad_parameters(kwargs, match):
+    law = LineTracking((0.0, 0.0), 0.0)
+    with pytest.raises(ConfigurationError, match=match):
+        track_line(_configuration(0.0, [0.0, 0.0]), law, **kwargs)
+    with pytest.raises(ConfigurationError, match='law must be a LineTracking'):
+        track_line(_configuration(0.0, [0.0, 0.0]), MeanHeading())
+
+
 def _benchmark_pair(n, index):
     """Return pair ``index`` of n trailers of the 500-pair benchmark (bench_random_pairs)."""
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..', 'bench'))
@@ -104,15 +166,18 @@ def _benchmark_pair(n, index):
 
 
 # Pairs that no chain of charts along the straight line reaches within two charts: three
-# trailers folded past 90 degrees, and the fourth four-trailer pair of the benchmark. A
+# trailers folded past 90 degrees, the fourth four-trailer pair of the benchmark and its
+# third five-trailer pair (planned in gentle mode: the route plans in minimal mode). A
 # generous time limit: the chain stops at its chart limit, and the route is not raced.
 _THREE = ([0.0, 0.0, 0.0, 1.7, 3.58, 3.07], [0.5, -0.3, 0.2, -1.05, 0.63, 1.76])
 
 
 @pytest.mark.timeout(300)
-@pytest.mark.parametrize('trailers, mode', [(3, 'minimal'), (4, 'minimal')])
-def test_the_planner_reaches_the_goal_through_the_straightening_route(trailers, mode):
-    start, goal = (np.array(v) for v in _THREE) if trailers == 3 else _benchmark_pair(4, 3)
+@pytest.mark.parametrize('trailers, mode, index', [(3, 'minimal', None), (4, 'minimal', 3),
+                                                   (5, 'gentle', 2)])
+def test_the_planner_reaches_the_goal_through_the_straightening_route(trailers, mode, index):
+    start, goal = (np.array(v) for v in _THREE) if trailers == 3 else _benchmark_pair(
+        trailers, index)
     with pytest.raises(UnreachableError, match='the chain limit stopped the search'):
         plan(start, goal, mode=mode, duration=1.0, max_charts=2, route=False)
     result = plan(start, goal, mode=mode, duration=1.0, max_charts=2, time_limit=120.0)
@@ -120,6 +185,10 @@ def test_the_planner_reaches_the_goal_through_the_straightening_route(trailers, 
     assert len(result.segments) >= 10
     assert all(segment.reason for segment in result.segments)
     assert any(segment.method == 'motion' and 'forward motion' in segment.reason
+               for segment in result.segments)
+    # The middle: the start's train driven onto the goal train's line (exact motion
+    # pieces) and joined to it.
+    assert any(segment.method == 'motion' and 'onto the line' in segment.reason
                for segment in result.segments)
     assert configuration_error(result.segments[-1].configuration(
         np.array(result.duration)), goal) <= 1e-9

@@ -60,6 +60,10 @@ from .pattern import MAX_MAGNITUDE, Pattern, all_finite, float_array, validate_c
 __all__ = ['Chart', 'ChartFunctions', 'chart_functions', 'universal_configuration',
            'JointMargin']
 
+#: Largest batch of configurations evaluated point by point on floats (see
+#: :meth:`Chart._evaluate`); larger batches go through the array expressions.
+_SCALAR_BATCH = 8
+
 
 @dataclass(frozen=True)
 class JointMargin:
@@ -446,6 +450,13 @@ class Chart:
                 + [np.cos(hitch[..., k]) for k in range(self.trailers)])
 
     def _evaluate(self, z: np.ndarray) -> tuple:
+        if z.ndim == 2 and 1 < z.shape[0] <= _SCALAR_BATCH:
+            # A few points: the compiled expressions on Python floats, point by point,
+            # and the results stacked. On arrays every operation costs about a
+            # microsecond whatever the size (for five trailers 2 points took 6.9 ms that
+            # way, against about 0.25 ms per point on floats).
+            rows = [self._evaluate(row) for row in z]
+            return tuple(np.array(column, dtype=float) for column in zip(*rows))
         with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
             try:
                 return self.functions.core(self._atoms(z))

@@ -70,9 +70,10 @@ from .kumpera_ruiz import u2_coordinate
 from .pattern import Pattern, validate_configuration
 from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
-from .route import drive_forward, forward_curvature, forward_motion, forward_way_points
+from .route import (LineTracking, MeanHeading, SteeringLaw, car_position, drive_forward,
+                    forward_motion, forward_way_points, track_line)
 from .segment import Segment, unit_commands, unit_effort
-from .sensitivity import closed_loop_gain
+from .sensitivity import SAMPLES as GAIN_SAMPLES, closed_loop_gain
 from .solver import meeting_points, minimal_structure, project_to_endpoint, solve_minimal
 
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
@@ -103,9 +104,10 @@ ACCEPT_MARGIN = 1e-3
 MAX_CLOSED_LOOP_GAIN = 1e5
 
 #: Share of the time left that the chain of charts gets before the straightening route,
-#: by number of trailers: half up to three, a quarter from four on, where the chain rarely
-#: succeeds (9 of 100 four-trailer pairs of the 500-pair benchmark, none of five).
-_CHAIN_SHARE = (0.5, 0.5, 0.5, 0.5, 0.25)
+#: by number of trailers: half up to three, a quarter for four and a tenth from five on,
+#: where the chain rarely succeeds (9 of 100 four-trailer pairs of the 500-pair
+#: benchmark, none of five) and a five-trailer route takes 4 to 7 s.
+_CHAIN_SHARE = (0.5, 0.5, 0.5, 0.5, 0.25, 0.1)
 #: Travel between the straightening route's way points, in hitch lengths.
 _ROUTE_STEP = 0.5
 #: Largest hitch angle (rad) of a train the straightening route counts as straight.
@@ -113,15 +115,32 @@ _ROUTE_STRAIGHT = 0.05
 #: Chebyshev points and degree of the fit of a forward motion's KR controls, and most
 #: Gauss–Newton steps of its correction onto the exact end point.
 _MOTION_NODES = 40
-_MOTION_DEGREE = 16
+_MOTION_DEGREE = 12
 _MOTION_ITERATIONS = 40
 #: Plain Gauss–Newton steps tried first (see :func:`.solver.project_to_endpoint`).
-_MOTION_UNDAMPED_STEPS = 6
-#: Times a failing forward span of the straightening route may be halved, in depth.
-_ROUTE_SPLITS = 3
+_MOTION_UNDAMPED_STEPS = 12
+#: Grid of a motion piece's margin and gain checks (a piece is a short smooth motion;
+#: other segments are checked on 257 points). Degrees 10, 12 and 16 made the same 107
+#: of 120 five-trailer pieces exact; 12 keeps the quadratures' degrees lower.
+_MOTION_SAMPLES = 65
+#: Relative end-point residual first tried for the piece that ends at the goal.
+_MOTION_END_TOLERANCE = 1e-14
+#: Times a failing forward span of the straightening route may be halved, in depth: the
+#: car's first swing under the steering law (its hitch angle can change by 1.4 rad in
+#: 0.3 hitch lengths) needed pieces of 1/64 of a way point's step in two of six
+#: five-trailer starts examined.
+_ROUTE_SPLITS = 5
 #: Spans the middle of the straightening route (between the straightened trains) may be
 #: bisected into.
 _ROUTE_MIDDLE_BUDGET = 8
+#: The middle of the route (:func:`_route_middle`): travel between way points of the
+#: start's train driven onto the goal's line (hitch lengths), how close to the line it
+#: must get (m and rad), and how far behind the goal's train it is joined to it (hitch
+#: lengths; one span). Measured for five trailers: the join plans in one or two segments
+#: at 1e-4 to 1e-2 off the line and 1 to 4 hitch lengths, in one at 4.
+_TRACK_STEP = 2.0
+_TRACK_TOLERANCE = 1e-2
+_JOIN_DISTANCE = 4.0
 
 
 class _Piece:
@@ -452,13 +471,14 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
                            f'{chart.pattern}: {why} ({summary})')
 
 
-def _check_margin(chart: Chart, trajectory: KRTrajectory, floor: float) -> float:
+def _check_margin(chart: Chart, trajectory: KRTrajectory, floor: float,
+                  samples: int = 257) -> float:
     """Return a path's smallest chart margin; raise UnreachableError below ``floor``.
 
-    The margin is checked on a grid and refined around its minimum
+    The margin is checked on a grid of ``samples`` and refined around its minimum
     (:meth:`Segment.min_margin`).
     """
-    margin = Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin()[0]
+    margin = Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin(samples)[0]
     if not margin >= floor:
         raise UnreachableError(f'the path in chart {chart.pattern} comes within margin '
                                f'{margin:.3g} of the chart boundary (at least {floor:.3g} '
@@ -466,9 +486,13 @@ def _check_margin(chart: Chart, trajectory: KRTrajectory, floor: float) -> float
     return margin
 
 
-def _check_gain(chart: Chart, trajectory: KRTrajectory) -> float:
-    """Return a segment's closed-loop gain; raise UnreachableError above the bound."""
-    gain = closed_loop_gain([(chart, trajectory)])
+def _check_gain(chart: Chart, trajectory: KRTrajectory, samples: int = GAIN_SAMPLES
+                ) -> float:
+    """Return a segment's closed-loop gain; raise UnreachableError above the bound.
+
+    On a grid of ``samples`` (:func:`.sensitivity.closed_loop_gain`).
+    """
+    gain = closed_loop_gain([(chart, trajectory)], samples)
     if not gain <= MAX_CLOSED_LOOP_GAIN:
         raise UnreachableError(_gain_reason(gain, f'in chart {chart.pattern}'))
     return gain
@@ -548,6 +572,10 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                     f'{count} segments')
 
 
+#: A span of the straightening route: (a, b, law, reverse, travel); see :func:`_plan_route`.
+_RouteSpan = tuple[np.ndarray, np.ndarray, SteeringLaw | None, bool | None, float]
+
+
 def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                 deadline: float, allow_fold: bool, why: str) -> tuple[list[_Piece], str]:
     """Plan along the straightening route: way points on feasible forward motions.
@@ -557,13 +585,14 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     :data:`_ROUTE_STEP` of travel until each train is straight
     (:func:`.route.forward_way_points`). A motion that folds a hitch (through ±π) is
     refused: no chart holds a fold, so no span could follow it.
-    Step 2: the spans start → straightened start (pieces of the start's motion),
-    straightened start → straightened goal (one span between two almost straight
-    trains, bisected at most into :data:`_ROUTE_MIDDLE_BUDGET` spans), straightened goal
-    → goal (pieces of the goal's motion, run backwards).
-    Step 3: each piece of a motion by :func:`_plan_forward_span`, the middle span like a
-    chain's span, all in minimal mode whatever ``mode`` (``mode`` is unused: a route
-    plan is not a least-effort plan, and its reason says so).
+    Step 2: the middle, from the straightened start to the straightened goal
+    (:func:`_route_middle`): the start's train driven onto the line of the goal's train
+    (:func:`.route.track_line`), one short span that joins it to the goal's train driven
+    a little further along that line, and the goal's train driven back.
+    Step 3: each piece of a motion by :func:`_plan_forward_span` (the goal's motions run
+    backwards), the joining span like a chain's span, all in minimal mode whatever
+    ``mode`` (``mode`` is unused: a route plan is not a least-effort plan, and its
+    reason says so). The plan ends exactly at zb.
     """
     ahead_a = forward_way_points(za, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
     ahead_b = forward_way_points(zb, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
@@ -572,16 +601,20 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
             raise UnreachableError(f'driving forward from the {name} folds joint '
                                    f'{ahead.fold_joint} (its hitch angle passes +-pi), and '
                                    f'no chart holds a fold')
-    # (a, b, reverse): a span from a to b, or with ``reverse`` from b back to a, where b
-    # is a's forward motion by _ROUTE_STEP (None: the middle, a chain between two trains).
-    spans: list[tuple[np.ndarray, np.ndarray, bool | None]] = []
-    spans += [(a, b, False) for a, b in zip(ahead_a.points[:-1], ahead_a.points[1:])]
-    spans.append((ahead_a.points[-1], ahead_b.points[-1], None))
-    spans += [(a, b, True) for a, b in zip(ahead_b.points[-2::-1], ahead_b.points[:0:-1])]
-    # The goal's forward motion starts at zb itself, so the route ends exactly there.
+    straightening = MeanHeading()
+    # The spans in order: pieces of motions (a, b, law, False, d) from a to b = a driven
+    # forward by d under the law, or (a, b, law, True, d) from b back to a; and the
+    # joining span (a, b, None, None, 0), a chain's span.
+    spans: list[_RouteSpan] = []
+    spans += [(a, b, straightening, False, _ROUTE_STEP)
+              for a, b in zip(ahead_a.points[:-1], ahead_a.points[1:])]
+    middle, travel = _route_middle(ahead_a.points[-1], ahead_b.points[-1])
+    spans += middle
+    spans += [(a, b, straightening, True, _ROUTE_STEP)
+              for a, b in zip(ahead_b.points[-2::-1], ahead_b.points[:0:-1])]
     pieces: list[_Piece] = []
     failures: list[str] = []
-    for k, (a, b, reverse) in enumerate(spans):
+    for k, (a, b, law, reverse, distance) in enumerate(spans):
         if time.perf_counter() > deadline:
             raise UnreachableError(f'the time limit stopped the straightening route after '
                                    f'{k} of its {len(spans)} spans')
@@ -590,58 +623,124 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
             # motion already, and gentle solves (seconds each for four trailers) did not
             # fit in the 10 s limit (a comparison run with the middle in gentle mode
             # planned none of 21 four-trailer cases).
-            if reverse is None:
+            if law is None or reverse is None:
                 if configuration_error(a, b) > 0.0:
                     pieces += _plan_span(a, b, 'minimal', hitch_length, deadline, allow_fold,
                                          [_ROUTE_MIDDLE_BUDGET], failures)
             else:
-                added = _plan_forward_span(a, b, _ROUTE_STEP, reverse, _ROUTE_SPLITS,
+                added = _plan_forward_span(a, b, distance, reverse, law, _ROUTE_SPLITS,
                                            'minimal', hitch_length, deadline, allow_fold,
-                                           failures)
+                                           failures, exact_end=k == len(spans) - 1)
                 for piece in added:
-                    piece.reason = piece.reason or (
-                        'straightening route: the goal\'s forward motion, backwards'
-                        if reverse else 'straightening route: the start\'s forward motion')
+                    piece.reason = piece.reason or _route_reason(law, reverse)
                 pieces += added
         except UnreachableError as exc:
-            where = 'the middle' if reverse is None else (
-                'forward from the start' if not reverse else 'backward to the goal')
+            where = 'the join' if law is None else (
+                'backward to the goal' if reverse else 'forward from the start')
             raise UnreachableError(f'span {k + 1} of {len(spans)} ({where}; forward '
-                                   f'{ahead_a.distance:g} from the start, '
-                                   f'{ahead_b.distance:g} from the goal): {exc}') from None
+                                   f'{ahead_a.distance:g} from the start, {travel:g} in the '
+                                   f'middle, {ahead_b.distance:g} from the goal): '
+                                   f'{exc}') from None
     return pieces, (f'straightening route of {len(spans)} spans in minimal mode (forward '
-                    f'{ahead_a.distance:g} hitch lengths from the start, '
-                    f'{ahead_b.distance:g} to the goal), {len(pieces)} segments, because '
-                    f'the chain failed: {_short(why)}')
+                    f'{ahead_a.distance:g} hitch lengths from the start, {travel:g} in the '
+                    f'middle, {ahead_b.distance:g} to the goal), {len(pieces)} segments, '
+                    f'because the chain failed: {_short(why)}')
+
+
+def _route_reason(law: SteeringLaw, reverse: bool) -> str:
+    """Return why a piece of a route's motion exists."""
+    if isinstance(law, LineTracking):
+        return ('straightening route: the start\'s train driven onto the line of the '
+                'goal\'s train')
+    if reverse:
+        return 'straightening route: the goal\'s forward motion, backwards'
+    return 'straightening route: the start\'s forward motion'
+
+
+def _route_middle(a: np.ndarray, b: np.ndarray) -> tuple[list[_RouteSpan], float]:
+    """Return the middle spans of the route from the straight train a to the straight b.
+
+    Step 1: the line of the goal's train: where b's car heads when driven on (b driven
+    forward by 3 (n + 1), its car's heading and position, the position moved back
+    beside b's car). Step 2: a driven forward onto that line under
+    :class:`.route.LineTracking` (at most 1 / √(n + 1) of curvature, so the whole train
+    follows a turn), until the train lies on it within :data:`_TRACK_TOLERANCE` and its
+    car is at most :data:`_JOIN_DISTANCE` behind b's. Step 3: b driven forward so far
+    that its car is :data:`_JOIN_DISTANCE` ahead of the tracked train's (in equal
+    pieces of at most :data:`_TRACK_STEP`), and the tracked train joined to it by one
+    span (a chain's span between two nearly straight trains on one line, which the
+    minimal solve plans in one or two segments: measured for five trailers at 1e-4 to
+    1e-2 off the line). Where a does not get onto the line (a fold, the travel limit),
+    the middle is one span from a to b.
+
+    Returns the spans (as in :func:`_plan_route`) and the middle's travel in hitch
+    lengths (0 without tracking).
+    """
+    n = a.size - 3
+    straightening = MeanHeading()
+    # Step 1: the line.
+    far = drive_forward(b, 3.0 * (n + 1), straightening)
+    heading = float(far[-1])
+    direction = np.array([math.cos(heading), math.sin(heading)])
+    far_car = car_position(far)
+    point = far_car + float(direction @ (car_position(b) - far_car)) * direction
+    law = LineTracking((float(point[0]), float(point[1])), heading, look_ahead=2.0, gain=3.0,
+                       max_curvature=1.0 / math.sqrt(n + 1))
+    # Step 2: onto the line.
+    tracked = track_line(a, law, step=_TRACK_STEP, tolerance=_TRACK_TOLERANCE,
+                         behind=_JOIN_DISTANCE)
+    end = tracked.points[-1]
+    if tracked.fold_joint is not None or float(law.error(end)) > _TRACK_TOLERANCE:
+        return [(a, b, None, None, 0.0)], 0.0
+    # Step 3: b driven on to the join, and the join (its end moved by whole turns so that
+    # its headings are the tracked train's: the same configuration).
+    _, along = law.offset_and_along(end)
+    ahead = float(along) + _JOIN_DISTANCE
+    extension = [b]
+    if ahead > 0.05 * _TRACK_STEP:
+        count = math.ceil(ahead / _TRACK_STEP)
+        for _ in range(count):
+            extension.append(drive_forward(extension[-1], ahead / count, straightening))
+    target = extension[-1].copy()
+    target[2:] += 2.0 * math.pi * round(float(end[2] - target[2]) / (2.0 * math.pi))
+    spans: list[_RouteSpan] = [(p, q, law, False, _TRACK_STEP)
+                               for p, q in zip(tracked.points[:-1], tracked.points[1:])]
+    spans.append((end, target, None, None, 0.0))
+    spans += [(p, q, straightening, True, ahead / max(len(extension) - 1, 1))
+              for p, q in zip(extension[-2::-1], extension[:0:-1])]
+    return spans, tracked.distance + ahead
 
 
 def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
-                       splits: int, mode: str, hitch_length: float, deadline: float,
-                       allow_fold: bool, failures: list[str]) -> list[_Piece]:
-    """Plan from a to b (b = a driven forward by ``distance``), or back from b to a.
+                       law: SteeringLaw, splits: int, mode: str, hitch_length: float,
+                       deadline: float, allow_fold: bool, failures: list[str],
+                       exact_end: bool = False) -> list[_Piece]:
+    """Plan from a to b (b = a driven forward by ``distance`` under ``law``), or back.
 
     First the motion itself made exact (:func:`_motion_piece`); where that fails, the
     span is halved at the true midpoint of the motion (not of the straight line, which
     is no motion), at most ``splits`` times in depth; where the halves fail too, the
     span is planned like a chain's span (minimal solve, via and meeting points).
+    ``exact_end``: the span ends at the plan's goal (see :func:`_motion_piece`).
     """
     try:
-        return [_motion_piece(a, b, distance, reverse, hitch_length, allow_fold)]
+        return [_motion_piece(a, b, distance, reverse, law, hitch_length, allow_fold,
+                              exact_end)]
     except UnreachableError as exc:
         failures.append(str(exc))
     if time.perf_counter() > deadline:
         raise UnreachableError(f'time limit reached; {_short(failures[-1])}')
     if splits > 0:
-        middle = drive_forward(a, 0.5 * distance)
+        middle = drive_forward(a, 0.5 * distance, law)
         halves = [(a, middle), (middle, b)]
         if reverse:
             halves.reverse()
         try:
             out: list[_Piece] = []
-            for first, second in halves:
-                out += _plan_forward_span(first, second, 0.5 * distance, reverse,
+            for k, (first, second) in enumerate(halves):
+                out += _plan_forward_span(first, second, 0.5 * distance, reverse, law,
                                           splits - 1, mode, hitch_length, deadline,
-                                          allow_fold, failures)
+                                          allow_fold, failures, exact_end and k == 1)
             return out
         except UnreachableError:
             pass
@@ -650,16 +749,21 @@ def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: b
 
 
 def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
-                  hitch_length: float, allow_fold: bool) -> _Piece:
+                  law: SteeringLaw, hitch_length: float, allow_fold: bool,
+                  exact_end: bool = False) -> _Piece:
     """Return the segment that follows the forward motion from a to b (or back), made exact.
 
     Step 1: the chart of the span (based at its start) and the motion's KR controls at
-    Chebyshev points: with v2 = ±distance and the steering law's v1 = κ(ζ) v2
-    (:func:`.route.forward_curvature`), u1 = (ν κ + η) v2 and u2 = μ v2. Step 2:
+    Chebyshev points: with v2 = ±distance and the law's v1 = κ(ζ) v2
+    (:class:`.route.SteeringLaw`), u1 = (ν κ + η) v2 and u2 = μ v2. Step 2:
     their Chebyshev interpolants of degree :data:`_MOTION_DEGREE` (u1 and u2, so the
     quadratures stay polynomial), which end near the span's end. Step 3: the minimum-norm
     Gauss–Newton correction onto the exact end point (:func:`.solver.project_to_endpoint`,
     relative residual ≤ 1e-12). Step 4: the checks of any segment (fold, margin, gain).
+    With ``exact_end`` (the piece that ends at the plan's goal) Step 3 first tries
+    :data:`_MOTION_END_TOLERANCE`: near a start or goal the top KR coordinates can reach
+    hundreds, and 1e-12 of them mapped back by ψ missed the goal by 3e-9 and 5e-9 in two
+    five-trailer plans (the plan's own end check needs 1e-9).
     """
     za, zb = (b, a) if reverse else (a, b)
     chart = select_chart(za, zb)
@@ -668,18 +772,28 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
     flags = chart.pattern.singular
     nodes = 0.5 - 0.5 * np.cos(np.pi * (np.arange(_MOTION_NODES) + 0.5) / _MOTION_NODES)
     try:
-        zeta = forward_motion(a, distance, nodes, reverse)
+        zeta = forward_motion(a, distance, nodes, reverse, law)
         nu, eta, mu = chart.feedback(zeta)
         speed = -distance if reverse else distance
         # The steering law's yaw rate is v1 = κ(ζ) v2, so u1 = (ν κ + η) v2.
         u1 = np.polynomial.chebyshev.chebfit(2.0 * nodes - 1.0,
-                                             (nu * forward_curvature(zeta) + eta) * speed,
+                                             (nu * law.curvature(zeta) + eta) * speed,
                                              _MOTION_DEGREE)
         u2 = np.polynomial.chebyshev.chebfit(2.0 * nodes - 1.0, mu * speed, _MOTION_DEGREE)
         p, q = chart.phi(za), chart.phi(zb)
-        controls = project_to_endpoint(flags, p, q, PolynomialControls(u1, u2),
-                                       max_iterations=_MOTION_ITERATIONS,
-                                       undamped_steps=_MOTION_UNDAMPED_STEPS)
+        guess = PolynomialControls(u1, u2)
+        controls = None
+        if exact_end:
+            try:
+                controls = project_to_endpoint(flags, p, q, guess, max_iterations=1,
+                                               tolerance=_MOTION_END_TOLERANCE,
+                                               undamped_steps=_MOTION_UNDAMPED_STEPS)
+            except PlanningError:
+                pass
+        if controls is None:
+            controls = project_to_endpoint(flags, p, q, guess,
+                                           max_iterations=_MOTION_ITERATIONS,
+                                           undamped_steps=_MOTION_UNDAMPED_STEPS)
         trajectory = kr_trajectory(flags, p, controls)
     except (ChartDomainError, ConfigurationError, PlanningError, np.linalg.LinAlgError) as exc:
         raise UnreachableError(f'the motion in chart {chart.pattern} could not be made exact: '
@@ -687,8 +801,8 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
     floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(chart.margins(np.stack([za, zb])))))
     if not allow_fold:
         _check_no_fold(chart, trajectory, za)
-    margin = _check_margin(chart, trajectory, floor)
-    gain = _check_gain(chart, trajectory)
+    margin = _check_margin(chart, trajectory, floor, _MOTION_SAMPLES)
+    gain = _check_gain(chart, trajectory, _MOTION_SAMPLES)
     return _Piece(chart, trajectory, '', 'motion', gain, margin)
 
 
@@ -788,11 +902,11 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     route : bool
         Whether to try the straightening route when the chain of charts fails: the car
         drives forward (steered towards its trailers' mean heading) from the start and
-        from the goal until
-        both trains are straight, and the plan follows those motions (the goal's one
-        backwards) with short segments (:func:`_plan_route`). Such a plan has tens of
-        segments and drives several train lengths; the chain then gets half the time
-        limit (a quarter from four trailers on).
+        from the goal until both trains are straight, the start's train drives onto the
+        goal train's line and is joined to it, and the plan follows those motions (the
+        goal's ones backwards) with short segments (:func:`_plan_route`). Such a plan
+        has tens of segments and drives tens of hitch lengths; the chain then gets half
+        the time limit (a quarter for four trailers, a tenth from five on).
 
     Returns
     -------
