@@ -31,11 +31,12 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    usually does: that line is no motion, and its pieces' KR coordinates are too far
    apart for double precision), way points are taken on actual motions instead: the
    car drives forward, steering towards its trailers' mean heading, from the start and
-   from the goal until both trains are straight (:mod:`.route`). The plan follows the
-   start's motion, joins the two straight trains (one span, bisected if needed), and
-   follows the goal's motion backwards. Each piece of a motion is its own KR controls fitted by
-   polynomials and corrected onto the exact end point (else planned like any span, and
-   halved along the motion where that fails).
+   from the goal until both trains are straight (:mod:`.route`); the start's train then
+   drives onto the line of the goal's train, one short span joins it to the goal's train
+   driven a little further along the line, and the plan follows the goal's motions
+   backwards. Each piece of a motion is its own KR controls fitted by polynomials and
+   corrected onto the exact end point (else halved along the motion, and at the last
+   planned like any span).
 6. **Time scaling.** Each segment is planned on s ∈ [0, 1]; it executes on
    [t_k, t_k + T_k] with commands divided by T_k. T is given (shared between segments
    in proportion to their need), or the smallest that keeps |v1| ≤ max_yaw_rate and
@@ -113,15 +114,16 @@ _ROUTE_STEP = 0.5
 #: Largest hitch angle (rad) of a train the straightening route counts as straight.
 _ROUTE_STRAIGHT = 0.05
 #: Chebyshev points and degree of the fit of a forward motion's KR controls, and most
-#: Gauss–Newton steps of its correction onto the exact end point.
+#: Gauss–Newton steps of its correction onto the exact end point. Degrees 10, 12 and 16
+#: made the same 79 of 120 five-trailer pieces exact (before the plain Gauss–Newton
+#: steps, which raised degree 16 to 107); 12 keeps the quadratures' degrees lower.
 _MOTION_NODES = 40
 _MOTION_DEGREE = 12
 _MOTION_ITERATIONS = 40
 #: Plain Gauss–Newton steps tried first (see :func:`.solver.project_to_endpoint`).
 _MOTION_UNDAMPED_STEPS = 12
 #: Grid of a motion piece's margin and gain checks (a piece is a short smooth motion;
-#: other segments are checked on 257 points). Degrees 10, 12 and 16 made the same 107
-#: of 120 five-trailer pieces exact; 12 keeps the quadratures' degrees lower.
+#: other segments are checked on 257 points).
 _MOTION_SAMPLES = 65
 #: Relative end-point residual first tried for the piece that ends at the goal.
 _MOTION_END_TOLERANCE = 1e-14
