@@ -454,9 +454,14 @@ class Chart:
             # A few points: the compiled expressions on Python floats, point by point,
             # and the results stacked. On arrays every operation costs about a
             # microsecond whatever the size (for five trailers 2 points took 6.9 ms that
-            # way, against about 0.25 ms per point on floats).
-            rows = [self._evaluate(row) for row in z]
-            return tuple(np.array(column, dtype=float) for column in zip(*rows))
+            # way, against about 0.25 ms per point on floats). Python's math raises
+            # where numpy gives inf or nan (an infinite angle, an overflow): such a
+            # batch goes through the arrays, as before.
+            try:
+                rows = [self._evaluate(row) for row in z]
+                return tuple(np.array(column, dtype=float) for column in zip(*rows))
+            except (ArithmeticError, ValueError):
+                pass
         with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
             try:
                 return self.functions.core(self._atoms(z))
