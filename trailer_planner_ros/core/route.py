@@ -252,6 +252,15 @@ def _check_positive(value: object, name: str, what: str) -> float:
     return float(value)
 
 
+def _travel_limit(max_distance: float | None, default: float) -> float:
+    """Return the most travel: ``max_distance`` (positive and finite) or ``default``."""
+    limit = default if max_distance is None else float(max_distance)
+    if not (math.isfinite(limit) and limit > 0.0):
+        raise ConfigurationError(f'max_distance must be positive and finite, got '
+                                 f'{max_distance!r}')
+    return limit
+
+
 def _drive_until(z0: np.ndarray, law: SteeringLaw, step: float, limit: float,
                  done: Callable[[np.ndarray, float], bool]) -> ForwardPath:
     """Return way points every ``step`` of forward travel under ``law``.
@@ -311,10 +320,7 @@ def forward_way_points(zeta: np.ndarray, step: float = 0.5, straight: float = 0.
     n = z0.size - 3
     step = _check_positive(step, 'step', 'number of hitch lengths')
     straight = _check_positive(straight, 'straight', 'angle in rad')
-    limit = 6.0 * (n + 1) if max_distance is None else float(max_distance)
-    if not (math.isfinite(limit) and limit > 0.0):
-        raise ConfigurationError(f'max_distance must be positive and finite, got '
-                                 f'{max_distance!r}')
+    limit = _travel_limit(max_distance, 6.0 * (n + 1))
 
     # Integrate forward in pieces of `step` (the car's speed is 1, so time is travel),
     # stopping once the train is straight: the hitch angles reduced to [−π, π) are all
@@ -362,10 +368,7 @@ def track_line(zeta: np.ndarray, law: LineTracking, step: float = 2.0,
     tolerance = _check_positive(tolerance, 'tolerance', 'number')
     if not (isinstance(behind, (int, float)) and math.isfinite(behind) and behind >= 0.0):
         raise ConfigurationError(f'behind must be a number >= 0, got {behind!r}')
-    limit = 12.0 * (z0.size - 2) if max_distance is None else float(max_distance)
-    if not (math.isfinite(limit) and limit > 0.0):
-        raise ConfigurationError(f'max_distance must be positive and finite, got '
-                                 f'{max_distance!r}')
+    limit = _travel_limit(max_distance, 12.0 * (z0.size - 2))
 
     def on_line(z: np.ndarray, _travelled: float) -> bool:
         _, along = law.offset_and_along(z)
