@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from trailer_planner_ros.core import plan
+from trailer_planner_ros.core import plan, search_clock
 from trailer_planner_ros.core.gentle import (GentleProblem, gentle_controls, minimise_effort,
                                              neutral_seeds)
 from trailer_planner_ros.core.planner import select_chart
@@ -106,7 +106,7 @@ def test_random_cases_exact_and_never_worse_than_minimal():
             minimal = [s.controls for s in solve_minimal(chart.pattern.singular, p, q)]
         except Exception:     # abnormal or unreachable: gentle runs without fallbacks
             minimal = []
-        result = gentle_controls(chart, p, q, minimal, deadline=time.perf_counter() + 5.0)
+        result = gentle_controls(chart, p, q, minimal, deadline=search_clock() + 5.0)
         if result is None:
             assert not minimal
             continue
@@ -136,7 +136,7 @@ def test_minimise_effort_honours_max_iterations():
 def test_past_deadline_falls_back_to_minimal_at_once():
     chart, p, q, minimal = segment_problem(*FIGURE_1)
     started = time.perf_counter()
-    result = gentle_controls(chart, p, q, minimal, deadline=started - 1.0)
+    result = gentle_controls(chart, p, q, minimal, deadline=search_clock() - 1.0)
     elapsed = time.perf_counter() - started
     assert result is not None and result.iterations == 0
     assert elapsed < 0.5
@@ -147,7 +147,7 @@ def test_past_deadline_falls_back_to_minimal_at_once():
 
 def test_past_deadline_without_minimal_returns_none():
     chart, p, q, _ = segment_problem(*FIGURE_2)
-    assert gentle_controls(chart, p, q, [], deadline=time.perf_counter() - 1.0) is None
+    assert gentle_controls(chart, p, q, [], deadline=search_clock() - 1.0) is None
 
 
 def test_without_minimal_solutions_gentle_still_exact():

@@ -28,8 +28,11 @@ from typing import Any, BinaryIO, Optional
 
 __all__ = ['PlanningProcess', 'PlanningProcessError', 'GRACE']
 
-#: Seconds a call may overrun its time limit before the worker is ended.
-GRACE = 10.0
+#: Seconds a call may overrun its time limit before the worker is ended: the plan's
+#: summary after the search, and the one-time compilation of chart formulas, which the
+#: planner's time limit does not count (core/clock.py; a fresh worker planning for five
+#: trailers may compile for about a minute, 1 s per chart pattern it meets).
+GRACE = 120.0
 #: Seconds the worker gets to start and import the core.
 START_TIMEOUT = 60.0
 _HEADER = struct.Struct('!Q')

@@ -3,6 +3,7 @@
 Nothing in this package imports rclpy or a message package.
 """
 
+from .clock import compile_seconds, search_clock
 from .chart import Chart, ChartFunctions, JointMargin, chart_functions, universal_configuration
 from .execution import execute
 from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
@@ -15,6 +16,7 @@ from .segment import Segment
 from .sensitivity import closed_loop_gain, segment_sensitivity
 
 __all__ = [
+    'compile_seconds', 'search_clock',
     'Chart', 'ChartFunctions', 'JointMargin', 'chart_functions', 'universal_configuration',
     'ChartDomainError', 'ConfigurationError', 'PatternError', 'PlanningError',
     'TrailerPlannerError', 'UnreachableError',

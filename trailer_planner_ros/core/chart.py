@@ -52,6 +52,7 @@ from typing import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .clock import compiling
 from .errors import ChartDomainError, ConfigurationError, PatternError
 from .expr import Derivation, Graph, compile_graph, compile_source, emit_assignments, reachable
 from .kumpera_ruiz import kr_fields, normalize_singular
@@ -128,8 +129,9 @@ class ChartFunctions:
             n = self.trailers
             flat = self._outputs[n + 1:]
             levels = [tuple(flat[3 * i:3 * i + 3]) for i in range(n + 1)]
-            self._lazy['psi_levels'] = _compile_psi(self._graph, self.pattern, levels,
-                                                    with_levels=True)
+            with compiling():
+                self._lazy['psi_levels'] = _compile_psi(self._graph, self.pattern, levels,
+                                                        with_levels=True)
         return self._lazy['psi_levels']
 
     def theta_derivatives(self) -> object:
@@ -139,15 +141,18 @@ class ChartFunctions:
         n + 1 + 3 functions and the n + 1 angles.
         """
         if 'theta_derivatives' not in self._lazy:
-            graph = self._graph
-            n = self.trailers
-            xs = self._outputs[:n + 1]
-            feedback = self._outputs[-3:]
-            partial = [_partial_theta(graph, n, j) for j in range(n + 1)]
-            outputs = [partial[j](f) for f in list(xs) + list(feedback) for j in range(n + 1)]
-            compiled = compile_graph(graph, _atom_names(n), outputs, name='theta_derivatives')
-            self._lazy['theta_derivatives'] = compiled.function
+            with compiling():
+                self._lazy['theta_derivatives'] = self._compile_theta_derivatives()
         return self._lazy['theta_derivatives']
+
+    def _compile_theta_derivatives(self) -> object:
+        graph = self._graph
+        n = self.trailers
+        xs = self._outputs[:n + 1]
+        feedback = self._outputs[-3:]
+        partial = [_partial_theta(graph, n, j) for j in range(n + 1)]
+        outputs = [partial[j](f) for f in list(xs) + list(feedback) for j in range(n + 1)]
+        return compile_graph(graph, _atom_names(n), outputs, name='theta_derivatives').function
 
 
 def _atom_names(n: int) -> list[str]:
@@ -219,6 +224,11 @@ def chart_functions(pattern: Pattern) -> ChartFunctions:
 
 @functools.lru_cache(maxsize=None)
 def _chart_functions(pattern: Pattern) -> ChartFunctions:
+    with compiling():  # one-time cost: not counted by the planner's search clock
+        return _build_chart_functions(pattern)
+
+
+def _build_chart_functions(pattern: Pattern) -> ChartFunctions:
     started = time.perf_counter()
     n = pattern.trailers
     graph = Graph()

@@ -60,13 +60,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-import time
 from typing import Sequence
 
 import numpy as np
 from numpy.polynomial import chebyshev as cheb
 from numpy.polynomial import legendre
 
+from .clock import search_clock
 from .chart import Chart
 from .kumpera_ruiz import u2_coordinate
 from .quadrature import PolynomialControls, endpoint_map
@@ -786,7 +786,7 @@ def _run(objective: _EffortObjective | _SizeObjective, point: _Point, jac: np.nd
     iterations = 0
     linearised = point.jr is not None or objective.linearise(point)
     stopped = not linearised
-    while linearised and iterations < max_iterations and time.perf_counter() < deadline:
+    while linearised and iterations < max_iterations and search_clock() < deadline:
         iterations += 1
         # Damped Gauss–Newton step in the null space of the end-point Jacobian, with
         # Marquardt's scaling by the diagonal of the reduced normal matrix.
@@ -864,7 +864,7 @@ def minimise_effort(chart: Chart, p: np.ndarray, q: np.ndarray,
     max_iterations : int
         Bound on Levenberg–Marquardt steps (accepted or rejected).
     deadline : float
-        :func:`time.perf_counter` value after which the best iterate is returned.
+        :func:`.clock.search_clock` value after which the best iterate is returned.
     margin_floor : float
         Steps may not push the margin below ``min(margin_floor, current)``.
 
@@ -939,7 +939,7 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
     hitch_length : float
         L (weights v2 in the effort).
     deadline : float
-        :func:`time.perf_counter` value bounding the search; it uses at most
+        :func:`.clock.search_clock` value bounding the search; it uses at most
         :data:`TIME_SHARE` of the time left, then returns the best exact plan found
         so far.
     max_iterations : int, optional
@@ -961,7 +961,7 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
     budget = math.inf if max_iterations is None else max(0, int(max_iterations))
     # The search is anytime: it takes a share of the time left, so that the planner
     # keeps time for via points, further segments and its checks.
-    now = time.perf_counter()
+    now = search_clock()
     if math.isfinite(deadline) and deadline > now:
         deadline = now + TIME_SHARE * (deadline - now)
     spent = 0
@@ -982,7 +982,7 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
     found = 0
     wanted = GENERIC_SEEDS if len(flags) <= 2 else GENERIC_SEEDS_LARGE
     for index, vector in enumerate(starts + generic):
-        if time.perf_counter() > deadline or spent >= budget:
+        if search_clock() > deadline or spent >= budget:
             break
         if index >= len(starts) and found >= wanted:
             break
@@ -1022,7 +1022,7 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
             round_steps = max(round_steps, FINAL_ITERATIONS)
         for entry in pool:
             entry.before = entry.point.effort
-            if entry.done or time.perf_counter() > deadline or spent >= budget:
+            if entry.done or search_clock() > deadline or spent >= budget:
                 continue
             entry.point, entry.jac, used, entry.done = _run(
                 entry.objective, entry.point, entry.jac, steps(round_steps), deadline)

@@ -63,6 +63,7 @@ from typing import Iterator
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .clock import search_clock
 from .chart import Chart
 from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
                      UnreachableError)
@@ -280,7 +281,7 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     if not (known and minimal_structure(flags).method == 'newton'):
         try:
             solutions = solve_minimal(flags, p, q, time_limit=max(1e-3, min(
-                0.5, deadline - time.perf_counter())))
+                0.5, deadline - search_clock())))
         except UnreachableError as exc:
             minimal_error = exc
     controls = [solution.controls for solution in solutions]
@@ -439,15 +440,15 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
         if use_via:
             for w in _via_points(flags, p, q):
                 yield 'via', w, (), ()
-        if mode == 'minimal' and time.perf_counter() <= deadline:
+        if mode == 'minimal' and search_clock() <= deadline:
             for meeting in meeting_points(flags, p, q, time_limit=max(1e-3, min(
-                    1.0, deadline - time.perf_counter()))):
+                    1.0, deadline - search_clock()))):
                 yield 'meeting', meeting.point, (meeting.first,), (meeting.second,)
 
     halves: list[str] = []  # why each tried split failed
     tried = {'via': 0, 'meeting': 0}
     for kind, w, known_first, known_second in splits():
-        if time.perf_counter() > deadline:
+        if search_clock() > deadline:
             break
         tried[kind] += 1
         try:
@@ -547,7 +548,7 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     """
     budget = [max_pieces]
     failures: list[str] = []
-    now = time.perf_counter()
+    now = search_clock()
     share = _CHAIN_SHARE[min(za.size - 3, len(_CHAIN_SHARE) - 1)]
     chain_deadline = now + share * (deadline - now) if route and za.size > 3 else deadline
     try:
@@ -617,7 +618,7 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     pieces: list[_Piece] = []
     failures: list[str] = []
     for k, (a, b, law, reverse, distance) in enumerate(spans):
-        if time.perf_counter() > deadline:
+        if search_clock() > deadline:
             raise UnreachableError(f'the time limit stopped the straightening route after '
                                    f'{k} of its {len(spans)} spans')
         try:
@@ -730,7 +731,7 @@ def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: b
                               exact_end)]
     except UnreachableError as exc:
         failures.append(str(exc))
-    if time.perf_counter() > deadline:
+    if search_clock() > deadline:
         raise UnreachableError(f'time limit reached; {_short(failures[-1])}')
     if splits > 0:
         middle = drive_forward(a, 0.5 * distance, law)
@@ -855,7 +856,7 @@ def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
             why = str(exc)
     failures.append(why)
     # Splitting turns one span into two: it needs one more span of the budget.
-    out_of_time = time.perf_counter() > deadline
+    out_of_time = search_clock() > deadline
     if budget[0] < 2 or out_of_time:
         limit = 'time limit' if out_of_time else 'chain limit'
         raise UnreachableError(_chain_failure(limit, failures))
@@ -894,6 +895,9 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     time_limit : float
         Wall-time budget of the search in s (> 0). Generous by default so that the gentle
         optimiser stops on its iteration bounds, not on the clock, even on a loaded machine.
+        The one-time compilation of a chart's formulas (a pattern's first use in this
+        process, about 1 s for five trailers) is not counted (:mod:`.clock`), so the
+        first plans of a process may take longer than ``time_limit``.
     max_charts : int
         Most charts of a chain (≥ 2).
     allow_fold : bool
@@ -967,7 +971,9 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     unit_goal[:2] = (zg[:2] - zs[:2]) / length
     if not np.all(np.isfinite(unit_goal[:2])):
         raise ConfigurationError('goal position minus start position overflows')
-    deadline = started + budget
+    # The search's deadline is on the search clock: a chart's formulas compiled on its
+    # first use in this process do not use up the time limit (see .clock).
+    deadline = search_clock() + budget
 
     # Steps 2–5: unit-model segments.
     if configuration_error(unit_start, unit_goal) == 0.0:

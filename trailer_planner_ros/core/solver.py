@@ -49,12 +49,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 import math
-import time
 from typing import Callable, Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .clock import search_clock
 from .errors import ConfigurationError, PlanningError, UnreachableError
 from .kumpera_ruiz import SingularLike, endpoint_u1_degrees, normalize_singular, u2_coordinate
 from .pattern import float_array
@@ -271,7 +271,7 @@ def _newton(system: _System, a: np.ndarray, max_iterations: int, tolerance: floa
     Returns the last iterate, its relative residual (from the plain evaluation,
     :meth:`_System.relative`) and the iterations spent. Stops as soon as the
     residual is ≤ ``tolerance``; after ``max_iterations`` steps; at ``deadline``
-    (a :func:`time.perf_counter` value); when no halving of the Newton step
+    (a :func:`.clock.search_clock` value); when no halving of the Newton step
     decreases ‖F‖₂ (a local minimum of the merit function, or the rounding floor);
     or on divergence.
     """
@@ -286,7 +286,7 @@ def _newton(system: _System, a: np.ndarray, max_iterations: int, tolerance: floa
             rel = system.relative(a)
             if rel <= tolerance:
                 return a, rel, it
-        if it >= max_iterations or time.perf_counter() > deadline:
+        if it >= max_iterations or search_clock() > deadline:
             break
         it += 1
         if not (np.all(np.isfinite(jac)) and np.all(np.isfinite(res))):
@@ -487,7 +487,7 @@ def solve_minimal(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
                                                finite=True)
     wanted = math.inf if max_solutions is None else _check_positive_int(max_solutions,
                                                                         'max_solutions')
-    deadline = time.perf_counter() + time_limit
+    deadline = search_clock() + time_limit
     # Overflows (huge KR points) surface as non-finite values, checked below.
     with np.errstate(all='ignore'):
         return _solve_minimal(flags, start, goal, max_iterations, seeds, tolerance,
@@ -604,7 +604,7 @@ def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.n
     best = math.inf
     tried = 0
     for index, a in zip(range(seeds), starts()):
-        if time.perf_counter() > deadline:
+        if search_clock() > deadline:
             break
         tried += 1
         a, rel, its = _newton(system, a, max_iterations, tolerance, deadline)
@@ -614,7 +614,7 @@ def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.n
             if len(_deduplicate(found)) >= wanted:
                 break
     if not found:
-        timed_out = time.perf_counter() > deadline
+        timed_out = search_clock() > deadline
         raise UnreachableError(
             f'numerical solve failed: no Newton start of {tried}/{seeds} reached the goal '
             f'within {max_iterations} iterations (best relative residual {best:.3g} > '
@@ -712,8 +712,7 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     attempts = _check_positive_int(attempts, 'attempts')
     max_iterations = _check_positive_int(max_iterations, 'max_iterations')
     tolerance = _check_positive_float(tolerance, 'tolerance', finite=True)
-    deadline = time.perf_counter() + _check_positive_float(time_limit, 'time_limit',
-                                                           finite=True)
+    deadline = search_clock() + _check_positive_float(time_limit, 'time_limit', finite=True)
     n = len(flags)
     m = n + 3  # coefficients of one minimal control: u1 (n + 2) and b0
     emap = endpoint_map(flags, n + 1, 0)
@@ -746,7 +745,7 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     found: list[MeetingPoint] = []
     with np.errstate(all='ignore'):
         for k in range(attempts):
-            if time.perf_counter() > deadline or len(found) >= count:
+            if search_clock() > deadline or len(found) >= count:
                 break
             offset = offsets[(k // 2) % len(offsets)] * unit
             b, b_goal = half + offset, -half + offset
@@ -843,7 +842,7 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
             f'controls must be a PolynomialControls, got {type(controls).__name__}')
     max_iterations = _check_positive_int(max_iterations, 'max_iterations')
     tolerance = _check_positive_float(tolerance, 'tolerance')
-    deadline = time.perf_counter() + _check_positive_float(time_limit, 'time_limit', True)
+    deadline = search_clock() + _check_positive_float(time_limit, 'time_limit', True)
     if not (isinstance(undamped_steps, int) and not isinstance(undamped_steps, bool)
             and undamped_steps >= 0):
         raise ConfigurationError(f'undamped_steps must be an integer >= 0, got '
@@ -939,7 +938,7 @@ def _levenberg_marquardt(evaluate: _Evaluation,
     mu = 1e-6 * float(np.max(np.sum((jac / root_w) ** 2, axis=0)))
     growth = 2.0
     for _ in range(max_iterations):
-        if norm <= target or time.perf_counter() > deadline:
+        if norm <= target or search_clock() > deadline:
             break
         scaled = jac / root_w
         if not (math.isfinite(mu) and np.all(np.isfinite(scaled))
