@@ -59,7 +59,7 @@ from .kumpera_ruiz import kr_fields, normalize_singular
 from .pattern import MAX_MAGNITUDE, Pattern, all_finite, float_array, validate_configuration
 
 __all__ = ['Chart', 'ChartFunctions', 'chart_functions', 'universal_configuration',
-           'JointMargin']
+           'JointMargin', 'psi_feedback_many']
 
 #: Largest batch of configurations evaluated point by point on floats (see
 #: :meth:`Chart._evaluate`); larger batches go through the array expressions.
@@ -828,6 +828,63 @@ class Chart:
         arr = np.stack(np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in flat]),
                        axis=-1) if z.ndim > 1 else np.array(flat, dtype=float)
         return arr.reshape(z.shape[:-1] + (n + 4, n + 1))
+
+
+def psi_feedback_many(charts: Sequence[Chart], xs: Sequence[np.ndarray]
+                      ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None]:
+    """Evaluate ψ and the top feedback level for several charts of one pattern in one pass.
+
+    The compiled formulas cost about a microsecond per operation whatever the number of
+    points (for five trailers some 5000 operations), so the points of many segments are
+    evaluated together: :meth:`Chart.psi_feedback` (without margins) on the
+    concatenation, each point on its own chart's sheets. The values equal those of
+    :meth:`Chart.psi_feedback` chart by chart.
+
+    Parameters
+    ----------
+    charts : sequence of Chart
+        Charts of one pattern (any base points).
+    xs : sequence of numpy.ndarray, shape (m_k, n + 3)
+        Finite KR points of each chart (not checked).
+
+    Returns
+    -------
+    list
+        Per chart (zeta, nu, eta, mu) as :meth:`Chart.psi_feedback` returns them, or None
+        where ψ overflows to a non-finite configuration (that chart's own
+        :meth:`Chart.psi_feedback` raises the error).
+
+    Raises
+    ------
+    PatternError
+        The charts do not share one pattern.
+    """
+    if not charts:
+        return []
+    first = charts[0]
+    if any(chart.pattern != first.pattern for chart in charts):
+        raise PatternError('psi_feedback_many needs charts of one pattern, got '
+                           + ', '.join(sorted({str(chart.pattern) for chart in charts})))
+    n, dim = first.trailers, first.dimension
+    sizes = [len(x) for x in xs]
+    x = np.concatenate(xs)
+    sheets: Sequence = first.sheets
+    if any(chart.sheets != first.sheets for chart in charts):
+        # Each point on its own chart's sheets: the generated code only adds m[i] π.
+        sheets = [np.repeat(np.array([chart.sheets[i] for chart in charts], dtype=float),
+                            sizes) for i in range(n + 1)]
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        out = first.functions.psi_levels()([x[:, k] for k in range(dim)], sheets,
+                                           _MathArrays)
+        zeta = np.stack(np.broadcast_arrays(*out[:dim]), axis=-1)
+        top = [np.broadcast_to(v, zeta.shape[:-1]) * 1.0
+               for v in out[dim + 3 * n:dim + 3 * n + 3]]
+    results: list = []
+    for lo, hi in zip(np.cumsum([0] + sizes[:-1]), np.cumsum(sizes)):
+        part = zeta[lo:hi]
+        results.append((part, top[0][lo:hi], top[1][lo:hi], top[2][lo:hi])
+                       if all_finite(part) else None)
+    return results
 
 
 def _joint_name(joint: int) -> str:

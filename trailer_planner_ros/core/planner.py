@@ -74,7 +74,7 @@ from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
 from .route import (LineTracking, MeanHeading, SteeringLaw, car_position, drive_forward,
                     forward_motion, forward_way_points, track_line)
-from .segment import Segment, unit_commands, unit_effort
+from .segment import Segment, unit_commands, unit_effort, unit_summaries
 from .sensitivity import SAMPLES as GAIN_SAMPLES, closed_loop_gain
 from .solver import meeting_points, minimal_structure, project_to_endpoint, solve_minimal
 
@@ -982,12 +982,12 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     pieces, reason = _plan_unit(unit_start, unit_goal, mode, length, deadline, max_charts,
                                 bool(allow_fold), bool(route))
 
-    # Step 6: time scaling.
-    peaks = []
-    for piece in pieces:
-        seg = Segment(piece.chart, piece.trajectory, 0.0, 1.0, length, piece.reason,
-                      piece.method, origin)
-        peaks.append(seg.peak_unit_commands())
+    # Step 6: time scaling, from each segment's peak commands on the unit model. The
+    # peaks and the efforts of all segments are evaluated together (one compiled pass
+    # per chart pattern and round: a route plan has tens of segments).
+    summaries = unit_summaries([(piece.chart, piece.trajectory) for piece in pieces], length,
+                               [piece.unit_effort for piece in pieces])
+    peaks = [(v1, v2) for v1, v2, _ in summaries]
     need = [max(v1 / (yaw or 1.0), v2 / (speed or 1.0)) for v1, v2 in peaks]
     need = [max(value, 1e-12) for value in need]
     if total is None:
@@ -1028,8 +1028,7 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     gain = max(piece.gain for piece in pieces)
     crossings = tuple(Crossing(j, ts) for seg in segments for j, ts in seg.singular_crossings())
     margin = min(piece.margin for piece in pieces)
-    effort = sum((piece.unit_effort if math.isfinite(piece.unit_effort) else seg.unit_effort())
-                 / seg.duration for piece, seg in zip(pieces, segments))
+    effort = sum(unit / seg.duration for (_, _, unit), seg in zip(summaries, segments))
     path = np.concatenate([seg.configuration(np.linspace(seg.t_start, seg.t_end, 129))
                            for seg in segments])
     hitch = max_hitch(path, zs)

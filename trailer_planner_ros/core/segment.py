@@ -12,17 +12,19 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 import functools
 import math
+from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 from numpy.polynomial import legendre
 
-from .chart import Chart
+from .chart import Chart, psi_feedback_many
 from .errors import ConfigurationError, PlanningError
 from .quadrature import KRTrajectory, kr_trajectory
 from .solver import project_to_endpoint
 
-__all__ = ['Segment', 'adaptive_rule', 'gauss_nodes', 'unit_commands', 'unit_effort',
+__all__ = ['Segment', 'adaptive_rule', 'first_round_points', 'gauss_nodes', 'unit_commands',
+           'unit_effort', 'unit_summaries',
            'REANCHOR_ITERATIONS', 'REANCHOR_FALLBACK_TOLERANCE']
 
 #: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
@@ -67,8 +69,25 @@ def gauss_nodes(count: int, panels: int = 1) -> tuple[np.ndarray, np.ndarray]:
     return s, w
 
 
+def _round_points(lefts: np.ndarray, widths: np.ndarray, nodes: int) -> np.ndarray:
+    """Coarse (``nodes``) then fine (``2 * nodes``) Gauss points of the given panels."""
+    coarse_x, _ = _legendre_rule(nodes)
+    fine_x, _ = _legendre_rule(2 * nodes)
+    half = 0.5 * widths[:, None]
+    mids = lefts[:, None] + half
+    return np.concatenate([(mids + half * coarse_x[None, :]).reshape(-1),
+                           (mids + half * fine_x[None, :]).reshape(-1)])
+
+
+def first_round_points(panels: int, nodes: int) -> np.ndarray:
+    """Return the points :func:`adaptive_rule` evaluates first, shape (3 panels nodes,)."""
+    edges = np.linspace(0.0, 1.0, panels + 1)
+    return _round_points(edges[:-1], np.diff(edges), nodes)
+
+
 def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: int = 6,
-                  max_rounds: int = 14, max_panels: int = 4096, split: int = 4
+                  max_rounds: int = 14, max_panels: int = 4096, split: int = 4,
+                  first_values: np.ndarray | None = None
                   ) -> tuple[float, np.ndarray, np.ndarray]:
     """Adaptive composite Gauss–Legendre integration of a vectorized integrand on [0, 1].
 
@@ -82,6 +101,9 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
     ----------
     integrand : callable
         Maps an array of s values, shape (m,), to values, shape (m,).
+    first_values : numpy.ndarray, optional
+        The integrand at :func:`first_round_points` (``panels``, ``nodes``), evaluated
+        elsewhere (several integrals at once); the first round then calls nothing.
 
     Returns
     -------
@@ -91,8 +113,8 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
         The final nodes and weights (the fine rule of every panel), usable as a
         quadrature rule adapted to this integrand.
     """
-    coarse_x, coarse_w = _legendre_rule(nodes)
-    fine_x, fine_w = _legendre_rule(2 * nodes)
+    _, coarse_w = _legendre_rule(nodes)
+    _, fine_w = _legendre_rule(2 * nodes)
     edges = np.linspace(0.0, 1.0, panels + 1)
     lefts, widths = edges[:-1], np.diff(edges)
     done_s: list[np.ndarray] = []
@@ -100,10 +122,15 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
     total_done = 0.0
     for round_index in range(max_rounds):
         half = 0.5 * widths[:, None]
-        mids = lefts[:, None] + half
-        xs_c = (mids + half * coarse_x[None, :]).reshape(-1)
-        xs_f = (mids + half * fine_x[None, :]).reshape(-1)
-        values = integrand(np.concatenate([xs_c, xs_f]))
+        points = _round_points(lefts, widths, nodes)
+        xs_c, xs_f = points[:lefts.size * nodes], points[lefts.size * nodes:]
+        if round_index == 0 and first_values is not None:
+            values = np.asarray(first_values, dtype=float)
+            if values.shape != points.shape:
+                raise ConfigurationError(f'first_values must have shape {points.shape}, '
+                                         f'got {values.shape}')
+        else:
+            values = integrand(points)
         vc = values[:xs_c.size].reshape(-1, nodes)
         vf = values[xs_c.size:].reshape(-1, 2 * nodes)
         est_c = np.sum(vc * coarse_w[None, :], axis=1) * half[:, 0]
@@ -158,17 +185,121 @@ def unit_commands(chart: Chart, trajectory: KRTrajectory, s: np.ndarray
     return zeta.reshape(shape + (chart.dimension,)), v1.reshape(shape), v2.reshape(shape)
 
 
+#: Panels and coarse nodes of the first round of :func:`unit_effort`'s rule. Eight-point
+#: coarse and sixteen-point fine rules: on the paper's figures (both roots) as accurate
+#: as six and twelve (1e-15 against a 1e-13 reference) in one round fewer, 1.15 times
+#: faster.
+EFFORT_PANELS, EFFORT_NODES = 32, 8
+
+
 def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.0,
-                tolerance: float = 1e-8) -> float:
-    """Return ∫_0^1 (ṽ1² + L² ṽ2²) ds of a KR trajectory in a chart (adaptive quadrature)."""
+                tolerance: float = 1e-8, first_values: np.ndarray | None = None) -> float:
+    """Return ∫_0^1 (ṽ1² + L² ṽ2²) ds of a KR trajectory in a chart (adaptive quadrature).
+
+    ``first_values``: the integrand at ``first_round_points(EFFORT_PANELS,
+    EFFORT_NODES)`` when already evaluated (see :func:`adaptive_rule`).
+    """
     def integrand(s: np.ndarray) -> np.ndarray:
         _, v1, v2 = unit_commands(chart, trajectory, s)
         return v1 ** 2 + (hitch_length * v2) ** 2
 
-    # Eight-point coarse and sixteen-point fine rules: on the paper's figures (both
-    # roots) as accurate as six and twelve (1e-15 against a 1e-13 reference) in one
-    # round fewer, 1.15 times faster.
-    return adaptive_rule(integrand, tolerance=tolerance, panels=32, nodes=8)[0]
+    return adaptive_rule(integrand, tolerance=tolerance, panels=EFFORT_PANELS,
+                         nodes=EFFORT_NODES, first_values=first_values)[0]
+
+
+def _commands_many(items: Sequence[tuple[Chart, KRTrajectory]], grids: Sequence[np.ndarray]
+                   ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Return (ṽ1, ṽ2) of every item at its grid, one compiled pass per chart pattern.
+
+    Equal to :func:`unit_commands` item by item; an item whose path overflows is
+    evaluated on its own so that it raises that function's error.
+    """
+    out: list = [None] * len(items)
+    groups: dict = {}
+    for k, (chart, _) in enumerate(items):
+        groups.setdefault(chart.pattern, []).append(k)
+    for members in groups.values():
+        states = [items[k][1].state_and_controls(grids[k]) for k in members]
+        values = psi_feedback_many([items[k][0] for k in members], [x for x, _, _ in states])
+        for k, (_, u1, u2), value in zip(members, states, values):
+            if value is None:
+                _, v1, v2 = unit_commands(items[k][0], items[k][1], grids[k])  # raises
+            else:
+                _, nu, eta, mu = value
+                with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+                    v2 = u2 / mu
+                    v1 = (u1 - eta * v2) / nu
+            out[k] = (v1, v2)
+    return out
+
+
+def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: float,
+                   efforts: Sequence[float] | None = None
+                   ) -> list[tuple[float, float, float]]:
+    """Return the peak commands and the effort of many segments, evaluated together.
+
+    For every (chart, trajectory): max |ṽ1|, max |L ṽ2| and ∫_0^1 (ṽ1² + L² ṽ2²) ds (as
+    :func:`unit_effort`, the same value). The peaks are searched on the effort rule's
+    first-round points (composite Gauss–Legendre, 768 points, largest gap 0.003) and
+    the ends s = 0, 1, then refined by three zooms (by 1/16) around each maximum. Each
+    round of evaluations is one compiled pass per chart pattern for all the segments
+    (:func:`.chart.psi_feedback_many`): a pass costs about 8 ms for five trailers
+    whatever its size up to a few hundred points, and a route plan has tens of
+    segments.
+
+    Parameters
+    ----------
+    items : sequence of (Chart, KRTrajectory)
+    hitch_length : float
+        L in m.
+    efforts : sequence of float, optional
+        Efforts already known (finite values are kept, NaN ones computed).
+
+    Returns
+    -------
+    list of (peak_v1, peak_v2, effort)
+        Unit time; peak_v2 and the effort include L.
+    """
+    known = list(efforts) if efforts is not None else [math.nan] * len(items)
+    first = first_round_points(EFFORT_PANELS, EFFORT_NODES)
+    grid = np.concatenate([first, [0.0, 1.0]])
+    # Step 1: every segment on the first-round points and the ends, in one pass each
+    # pattern; the effort's first round and the peaks' starting grid.
+    values = _commands_many(items, [grid] * len(items))
+    best_s: list[list[float]] = []
+    best: list[list[float]] = []
+    firsts: list = []
+    for v1, v2 in values:
+        row_s, row = [], []
+        for column in (np.abs(v1), np.abs(v2)):
+            k = int(np.argmax(column))
+            row_s.append(float(grid[k]))
+            row.append(float(column[k]))
+        best_s.append(row_s)
+        best.append(row)
+        firsts.append(v1[:first.size] ** 2 + (hitch_length * v2[:first.size]) ** 2)
+    # Step 2: three zooms by 1/16 around each maximum, every segment's grids in one pass.
+    width = float(np.max(np.diff(np.sort(grid))))
+    for _ in range(3):
+        zooms = [[np.clip(np.linspace(c - width, c + width, 33), 0.0, 1.0) for c in row]
+                 for row in best_s]
+        values = _commands_many(items, [np.concatenate(pair) for pair in zooms])
+        for k, (w1, w2) in enumerate(values):
+            for column, local in enumerate((np.abs(w1[:33]), np.abs(w2[33:]))):
+                j = int(np.argmax(local))
+                if local[j] > best[k][column]:
+                    best_s[k][column] = float(zooms[k][column][j])
+                    best[k][column] = float(local[j])
+        width /= 16.0
+    # Step 3: the efforts, from the first round already evaluated (the adaptive rule
+    # refines a segment on its own only where that round is not accurate enough).
+    out = []
+    for k, (chart, trajectory) in enumerate(items):
+        effort = known[k]
+        if not math.isfinite(effort):
+            effort = unit_effort(chart, trajectory, hitch_length, first_values=firsts[k])
+        out.append((best[k][0], best[k][1] * hitch_length, effort))
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -361,29 +492,10 @@ class Segment:
         """Return the physical effort ∫ (v1² + v2²) dt over the segment."""
         return self.unit_effort() / self.duration
 
-    def peak_unit_commands(self, samples: int = 513) -> tuple[float, float]:
-        """Return max |ṽ1| and max |L ṽ2| over the segment (unit time).
-
-        A uniform grid, then three zooms (by 1/16) around each grid maximum; the zoom
-        grids of ṽ1 and ṽ2 are evaluated together.
-        """
-        s = np.linspace(0.0, 1.0, samples)
-        _, v1, v2 = unit_commands(self.chart, self.trajectory, s)
-        best_s, best = [], []
-        for values in (np.abs(v1), np.abs(v2)):
-            k = int(np.argmax(values))
-            best_s.append(float(s[k]))
-            best.append(float(values[k]))
-        width = 1.0 / (samples - 1)
-        for _ in range(3):
-            grids = [np.clip(np.linspace(c - width, c + width, 33), 0.0, 1.0) for c in best_s]
-            _, w1, w2 = unit_commands(self.chart, self.trajectory, np.concatenate(grids))
-            for column, local in enumerate((np.abs(w1[:33]), np.abs(w2[33:]))):
-                j = int(np.argmax(local))
-                if local[j] > best[column]:
-                    best_s[column], best[column] = float(grids[column][j]), float(local[j])
-            width /= 16.0
-        return best[0], best[1] * self.hitch_length
+    def peak_unit_commands(self) -> tuple[float, float]:
+        """Return max |ṽ1| and max |L ṽ2| over the segment (unit time, :func:`unit_summaries`)."""
+        return unit_summaries([(self.chart, self.trajectory)], self.hitch_length,
+                              [0.0])[0][:2]
 
     def min_margin(self, samples: int = 257) -> tuple[float, float, int]:
         """Return the smallest chart margin along the segment, refined where it shrinks.

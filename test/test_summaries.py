@@ -1,0 +1,117 @@
+"""Tests of the batched segment summaries (segment.unit_summaries, chart.psi_feedback_many)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from trailer_planner_ros.core import (Chart, ConfigurationError, Pattern, PatternError, Segment,
+                                      plan)
+from trailer_planner_ros.core.chart import psi_feedback_many
+from trailer_planner_ros.core.quadrature import PolynomialControls, kr_trajectory
+from trailer_planner_ros.core.segment import (EFFORT_NODES, EFFORT_PANELS, adaptive_rule,
+                                              first_round_points, unit_commands, unit_effort,
+                                              unit_summaries)
+
+
+def _segments(n, count, seed):
+    """Charts of one pattern at base points on different sheets, short random KR paths."""
+    rng = np.random.default_rng(seed)
+    pattern = Pattern('tan', tuple(bool(k % 2) for k in range(n)))
+    items = []
+    for k in range(count):
+        theta0 = rng.uniform(-0.5, 0.5) + math.pi * (k % 3)  # sheets of θ0: 0, 1, 2
+        hitch = rng.uniform(-0.4, 0.4, n) + np.where(pattern.singular, math.pi / 2, 0.0)
+        base = np.concatenate([rng.uniform(-1, 1, 2), [theta0], theta0 + np.cumsum(hitch)])
+        chart = Chart(base, pattern)
+        controls = PolynomialControls(0.3 * rng.normal(size=4), [0.5 + rng.uniform()])
+        items.append((chart, kr_trajectory(pattern.singular, chart.phi(base), controls)))
+    return items
+
+
+@pytest.mark.parametrize('n', [1, 2, 4])
+def test_psi_feedback_many_equals_each_chart_on_its_own_sheets(n):
+    items = _segments(n, 5, seed=10 + n)
+    assert len({chart.sheets for chart, _ in items}) >= 3
+    xs = [trajectory(np.linspace(0.0, 1.0, 7 + k)) for k, (_, trajectory) in enumerate(items)]
+    together = psi_feedback_many([chart for chart, _ in items], xs)
+    for (chart, _), x, values in zip(items, xs, together):
+        alone = chart.psi_feedback(x, margins=False)[:4]
+        for a, b in zip(values, alone):
+            np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)
+
+
+def test_psi_feedback_many_refuses_mixed_patterns():
+    one, other = _segments(2, 1, seed=1)[0][0], Chart([0.0, 0.0, 0.1, 0.2, 0.3], 'tan,R,R')
+    with pytest.raises(PatternError, match='one pattern, got tan,R,R, tan,R,S'):
+        psi_feedback_many([one, other], [np.zeros((1, 5)), np.zeros((1, 5))])
+    assert psi_feedback_many([], []) == []
+
+
+def test_an_overflowing_segment_raises_as_on_its_own(monkeypatch):
+    # ψ is hard to overflow (its angles come from arctan): count values beyond 1e299 as
+    # an overflow here, to follow that path of the batch.
+    import trailer_planner_ros.core.chart as chart_module
+    finite = chart_module.all_finite
+    monkeypatch.setattr(chart_module, 'all_finite',
+                        lambda a: finite(a) and not np.any(np.abs(a) > 1e299))
+    items = _segments(2, 2, seed=4)
+    chart = items[0][0]
+    fine, overflow = psi_feedback_many([chart, chart], [np.zeros((2, 5)),
+                                                        np.full((2, 5), 1e300)])
+    assert fine is not None and overflow is None
+    far = (chart, kr_trajectory(chart.pattern.singular, np.full(5, 1e300),
+                                PolynomialControls([0.0], [0.0])))
+    with pytest.raises(ConfigurationError, match='psi overflows'):
+        unit_summaries([items[1], far], 1.0)
+
+
+@pytest.mark.parametrize('n', [0, 2, 3])
+def test_unit_summaries_match_the_effort_and_bound_a_dense_grid(n):
+    items = _segments(n, 4, seed=20 + n)
+    for length in (1.0, 2.5):
+        summaries = unit_summaries(items, length)
+        dense = np.linspace(0.0, 1.0, 20001)
+        for (chart, trajectory), (peak1, peak2, effort) in zip(items, summaries):
+            assert effort == pytest.approx(unit_effort(chart, trajectory, length), rel=1e-12)
+            _, v1, v2 = unit_commands(chart, trajectory, dense)
+            # The refined peaks are the maxima: no dense sample above them, and within
+            # 1e-9 of the dense grid's (which may miss the exact peak by a little).
+            assert np.max(np.abs(v1)) <= peak1 * (1 + 1e-12)
+            assert np.max(np.abs(length * v2)) <= peak2 * (1 + 1e-12)
+            assert peak1 == pytest.approx(np.max(np.abs(v1)), rel=1e-6)
+            assert peak2 == pytest.approx(np.max(np.abs(length * v2)), rel=1e-6)
+            segment = Segment(chart, trajectory, 0.0, 1.0, length, '', '')
+            assert segment.peak_unit_commands() == (peak1, peak2)
+
+
+def test_unit_summaries_keep_known_efforts():
+    items = _segments(2, 3, seed=3)
+    summaries = unit_summaries(items, 1.0, [math.nan, 123.0, math.nan])
+    assert summaries[1][2] == 123.0
+    assert summaries[0][2] == pytest.approx(unit_effort(*items[0]), rel=1e-12)
+
+
+def test_adaptive_rule_with_first_values_calls_nothing_in_the_first_round():
+    points = first_round_points(EFFORT_PANELS, EFFORT_NODES)
+    calls = []
+
+    def integrand(s):
+        calls.append(s.size)
+        return np.cos(3.0 * s)
+
+    value = adaptive_rule(integrand, panels=EFFORT_PANELS, nodes=EFFORT_NODES,
+                          first_values=np.cos(3.0 * points))[0]
+    assert calls == []
+    assert value == pytest.approx(math.sin(3.0) / 3.0, rel=1e-13)
+    with pytest.raises(ConfigurationError, match=r'first_values must have shape \(768,\)'):
+        adaptive_rule(integrand, panels=EFFORT_PANELS, nodes=EFFORT_NODES,
+                      first_values=np.zeros(10))
+
+
+def test_a_plans_effort_is_the_sum_of_its_segments():
+    result = plan([0.0, 0.0, 0.0, 0.0, 0.0], [0.5, 0.4, 0.3, 0.2, 0.1], mode='minimal',
+                  duration=2.0)
+    total = sum(unit_effort(seg.chart, seg.trajectory, seg.hitch_length) / seg.duration
+                for seg in result.segments)
+    assert result.effort == pytest.approx(total, rel=1e-12)
