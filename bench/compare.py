@@ -8,8 +8,9 @@ The same cases are given, in the same run, to our planner (``mode='gentle'`` and
 ``mode='minimal'``, T = 1 s, ``time_limit=10``) and to the baseline of
 :mod:`casadi_baseline` (50 intervals, RK4 with 4 sub-steps, minimum ∫(v1² + v2²) dt,
 exact terminal constraint, straight-line warm start, one solver per n built before the
-clock starts). The cases are the paper's Figures 1 and 2 (n = 2) and K seeded random
-start/goal pairs for each n = 1..4 (default K = 40; ``--quick``: 3).
+clock starts; likewise our chart formulas for n, :func:`compile_charts`). The cases are
+the paper's Figures 1 and 2 (n = 2) and K seeded random start/goal pairs for each
+n = 1..4 (default K = 40; ``--quick``: 3).
 
 Every plan is re-simulated on the true trailer equations (``solve_ivp``, DOP853,
 rtol = atol = 1e-12): ours by ``execute(plan, closed_loop=True)`` (inverse feedback at
@@ -60,7 +61,8 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(_HERE))
 sys.path.insert(0, _HERE)
 
-from trailer_planner_ros.core import TrailerPlannerError, execute, plan  # noqa: E402
+from trailer_planner_ros.core import (TrailerPlannerError, compile_charts, execute,  # noqa: E402
+                                      plan)
 
 #: Success threshold on the re-simulated final error (m, rad).
 SUCCESS_TOLERANCE = 1e-6
@@ -587,7 +589,7 @@ def _jsonable(value: Any) -> Any:
 # -- running the cases ---------------------------------------------------------------------
 #: Baselines built in this process, by n, with their build times (s).
 _BASELINES: dict[int, Any] = {}
-_BUILD_TIMES: dict[int, float] = {}
+_BUILD_TIMES: dict[Any, float] = {}  # n: baseline, ('charts', n): our charts
 
 
 def _baseline_for(n: int) -> Any:
@@ -600,6 +602,17 @@ def _baseline_for(n: int) -> Any:
                                                  substeps=4, max_iter=3000)
         _BUILD_TIMES[n] = time.perf_counter() - began
     return _BASELINES[n]
+
+
+def _charts_for(n: int) -> None:
+    """Compile our chart formulas for n trailers in this process on first use (not timed).
+
+    The counterpart of the baseline's build: the planner compiles each chart pattern's
+    formulas once per process, on its first use (its time limit does not count that).
+    """
+    key = ('charts', n)
+    if key not in _BUILD_TIMES:
+        _BUILD_TIMES[key] = compile_charts(n)
 
 
 def run_case(task: tuple[int, Case, int, float, float]) -> tuple[int, list[dict], dict]:
@@ -616,6 +629,7 @@ def run_case(task: tuple[int, Case, int, float, float]) -> tuple[int, list[dict]
             if method == 'baseline':
                 row = run_baseline(case, _baseline_for(case.trailers), repeats, budget)
             else:
+                _charts_for(case.trailers)
                 row = run_ours(case, method, repeats, budget)
         except Exception:  # noqa: BLE001 (never crash the bench)
             row = _row(case, method)
@@ -642,7 +656,7 @@ def run_all(cases: list[Case], repeats: int, budget: float, jobs: int
     tasks = sorted(((k, case, repeats, budget, t0) for k, case in enumerate(cases)),
                    key=lambda task: (-task[1].trailers, task[0]))
     results: dict[int, list[dict]] = {}
-    builds: dict[int, float] = {}
+    builds: dict[Any, float] = {}
     if jobs <= 1:
         outcomes = map(run_case, tasks)
         pool = None
@@ -740,6 +754,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 'baseline': '50 intervals, RK4 x 4, IPOPT max_iter 3000',
                 'baseline build (s)': '/'.join(f'{build_times.get(n, math.nan):.2f}'
                                                for n in counts),
+                'our chart compilation (s)': '/'.join(
+                    f'{build_times.get(("charts", n), math.nan):.2f}' for n in counts),
                 'total run time': f'{time.perf_counter() - began:.0f} s'}
     write_report(rows, machine, settings, args.out)
     return 0

@@ -41,11 +41,28 @@ def test_psi_feedback_many_equals_each_chart_on_its_own_sheets(n):
             np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)
 
 
+def test_psi_feedback_many_in_chunks_equals_one_pass(monkeypatch):
+    import trailer_planner_ros.core.chart as chart_module
+    items = _segments(3, 3, seed=5)
+    charts = [chart for chart, _ in items]
+    xs = [trajectory(np.linspace(0.0, 1.0, 150)) for _, trajectory in items]
+    whole = psi_feedback_many(charts, xs)
+    monkeypatch.setattr(chart_module, '_BATCH_VALUES', 1)  # chunks of 64 points
+    for a, b in zip(psi_feedback_many(charts, xs), whole):
+        for u, v in zip(a, b):
+            np.testing.assert_array_equal(u, v)
+
+
 def test_psi_feedback_many_refuses_mixed_patterns():
     one, other = _segments(2, 1, seed=1)[0][0], Chart([0.0, 0.0, 0.1, 0.2, 0.3], 'tan,R,R')
     with pytest.raises(PatternError, match='one pattern, got tan,R,R, tan,R,S'):
         psi_feedback_many([one, other], [np.zeros((1, 5)), np.zeros((1, 5))])
     assert psi_feedback_many([], []) == []
+    with pytest.raises(ConfigurationError, match='one array of KR points per chart, got 1 '
+                       'for 2 charts'):
+        psi_feedback_many([one, one], [np.zeros((1, 5))])
+    with pytest.raises(ConfigurationError, match='one effort per segment, got 2 for 1'):
+        unit_summaries(_segments(2, 1, seed=6), 1.0, [1.0, 2.0])
 
 
 def test_an_overflowing_segment_raises_as_on_its_own(monkeypatch):
@@ -82,7 +99,7 @@ def test_unit_summaries_match_the_effort_and_bound_a_dense_grid(n):
             assert peak1 == pytest.approx(np.max(np.abs(v1)), rel=1e-6)
             assert peak2 == pytest.approx(np.max(np.abs(length * v2)), rel=1e-6)
             segment = Segment(chart, trajectory, 0.0, 1.0, length, '', '')
-            assert segment.peak_unit_commands() == (peak1, peak2)
+            assert segment.peak_unit_commands() == pytest.approx((peak1, peak2), rel=1e-15)
 
 
 def test_unit_summaries_keep_known_efforts():

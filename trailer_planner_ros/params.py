@@ -143,8 +143,9 @@ PLANNER_PARAMETERS: tuple = (
               'largest age of the latest configuration (node time and wall time) before '
               'execution stops with zero velocity and fails', 's', 0.01, 60.0),
     ParamSpec('planning_time_limit', 'double', 10.0,
-              'time budget of one plan (the planner returns its best exact plan, or an '
-              'error, by then)', 's', 0.1, 600.0),
+              "time budget of one plan's search (the planner returns its best exact plan, "
+              'or an error, by then; chart formulas compiled on their first use in the '
+              'planning process are not counted)', 's', 0.1, 600.0),
     ParamSpec('planning_process', 'bool', True,
               'plan in a separate worker process, so that planning does not delay cmd_vel '
               '(read-only)', read_only=True),

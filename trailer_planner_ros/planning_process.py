@@ -26,13 +26,16 @@ import threading
 import time
 from typing import Any, BinaryIO, Optional
 
+from .core.clock import COMPILE_ALLOWANCE
+
 __all__ = ['PlanningProcess', 'PlanningProcessError', 'GRACE']
 
 #: Seconds a call may overrun its time limit before the worker is ended: the plan's
-#: summary after the search, and the one-time compilation of chart formulas, which the
-#: planner's time limit does not count (core/clock.py; a fresh worker planning for five
+#: summary after the search (seconds for a route plan of tens of segments), and the
+#: one-time compilation of chart formulas, which the planner's time limit does not count
+#: up to COMPILE_ALLOWANCE s per call (core/clock.py; a fresh worker planning for five
 #: trailers may compile for about a minute, 1 s per chart pattern it meets).
-GRACE = 120.0
+GRACE = 30.0 + COMPILE_ALLOWANCE
 #: Seconds the worker gets to start and import the core.
 START_TIMEOUT = 60.0
 _HEADER = struct.Struct('!Q')

@@ -4,7 +4,8 @@ Nothing in this package imports rclpy or a message package.
 """
 
 from .clock import compile_seconds, search_clock
-from .chart import Chart, ChartFunctions, JointMargin, chart_functions, universal_configuration
+from .chart import (Chart, ChartFunctions, JointMargin, chart_functions, compile_charts,
+                    universal_configuration)
 from .execution import execute
 from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
                      TrailerPlannerError, UnreachableError)
@@ -17,7 +18,8 @@ from .sensitivity import closed_loop_gain, segment_sensitivity
 
 __all__ = [
     'compile_seconds', 'search_clock',
-    'Chart', 'ChartFunctions', 'JointMargin', 'chart_functions', 'universal_configuration',
+    'Chart', 'ChartFunctions', 'JointMargin', 'chart_functions', 'compile_charts',
+    'universal_configuration',
     'ChartDomainError', 'ConfigurationError', 'PatternError', 'PlanningError',
     'TrailerPlannerError', 'UnreachableError',
     'execute', 'Trajectory', 'simulate', 'simulate_commands', 'vector_fields', 'velocity',

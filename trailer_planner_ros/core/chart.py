@@ -45,6 +45,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import functools
+import itertools
 import math
 import time
 from typing import Callable, Sequence
@@ -52,15 +53,19 @@ from typing import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .clock import compiling
+from .clock import compile_seconds, compiling
 from .errors import ChartDomainError, ConfigurationError, PatternError
 from .expr import Derivation, Graph, compile_graph, compile_source, emit_assignments, reachable
 from .kumpera_ruiz import kr_fields, normalize_singular
-from .pattern import MAX_MAGNITUDE, Pattern, all_finite, float_array, validate_configuration
+from .pattern import (MAX_MAGNITUDE, MAX_TRAILERS, Pattern, all_finite, float_array,
+                      validate_configuration)
 
 __all__ = ['Chart', 'ChartFunctions', 'chart_functions', 'universal_configuration',
-           'JointMargin', 'psi_feedback_many']
+           'JointMargin', 'compile_charts', 'psi_feedback_many']
 
+#: Most array values (points times graph nodes) one call of the generated ψ holds in
+#: :func:`psi_feedback_many` (160 MB): 3800 points for five trailers, 140 for eight.
+_BATCH_VALUES = 20_000_000
 #: Largest batch of configurations evaluated point by point on floats (see
 #: :meth:`Chart._evaluate`); larger batches go through the array expressions.
 _SCALAR_BATCH = 8
@@ -859,6 +864,9 @@ def psi_feedback_many(charts: Sequence[Chart], xs: Sequence[np.ndarray]
     PatternError
         The charts do not share one pattern.
     """
+    if len(xs) != len(charts):
+        raise ConfigurationError(f'psi_feedback_many needs one array of KR points per chart, '
+                                 f'got {len(xs)} for {len(charts)} charts')
     if not charts:
         return []
     first = charts[0]
@@ -873,18 +881,68 @@ def psi_feedback_many(charts: Sequence[Chart], xs: Sequence[np.ndarray]
         # Each point on its own chart's sheets: the generated code only adds m[i] π.
         sheets = [np.repeat(np.array([chart.sheets[i] for chart in charts], dtype=float),
                             sizes) for i in range(n + 1)]
-    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-        out = first.functions.psi_levels()([x[:, k] for k in range(dim)], sheets,
-                                           _MathArrays)
-        zeta = np.stack(np.broadcast_arrays(*out[:dim]), axis=-1)
-        top = [np.broadcast_to(v, zeta.shape[:-1]) * 1.0
-               for v in out[dim + 3 * n:dim + 3 * n + 3]]
+    # The generated code keeps every intermediate array alive until it returns (about
+    # 5000 of them for five trailers): chunks of at most _BATCH_VALUES values in all.
+    psi_levels = first.functions.psi_levels()
+    chunk = max(64, _BATCH_VALUES // max(1, first.functions.graph_size))
+    zetas, tops = [], []
+    for lo in range(0, len(x), chunk):
+        part_sheets = sheets if isinstance(sheets, tuple) else [m[lo:lo + chunk]
+                                                                for m in sheets]
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+            out = psi_levels([x[lo:lo + chunk, k] for k in range(dim)], part_sheets,
+                             _MathArrays)
+            zetas.append(np.stack(np.broadcast_arrays(*out[:dim]), axis=-1))
+            tops.append([np.broadcast_to(v, zetas[-1].shape[:-1]) * 1.0
+                         for v in out[dim + 3 * n:dim + 3 * n + 3]])
+        del out
+    zeta = np.concatenate(zetas) if zetas else np.zeros((0, dim))
+    top = [np.concatenate([t[k] for t in tops]) if tops else np.zeros(0) for k in range(3)]
     results: list = []
     for lo, hi in zip(np.cumsum([0] + sizes[:-1]), np.cumsum(sizes)):
         part = zeta[lo:hi]
         results.append((part, top[0][lo:hi], top[1][lo:hi], top[2][lo:hi])
                        if all_finite(part) else None)
     return results
+
+
+def compile_charts(trailers: int) -> float:
+    """Compile, once per process, the formulas of every chart pattern of up to n trailers.
+
+    A warm-up, like a trajectory optimiser's solver build: the planner compiles a
+    pattern's formulas on its first use (:mod:`.clock`), and chart selection scores
+    patterns joint by joint, so it meets patterns of fewer joints too. For n trailers
+    every pattern of 0..n joints is built, with ψ's feedback levels and the θ
+    derivatives of the n-joint ones (measured: 63 s for n = 5, 8.8 s for n = 4).
+
+    Parameters
+    ----------
+    trailers : int
+        n ≥ 0 (at most :data:`.pattern.MAX_TRAILERS`).
+
+    Returns
+    -------
+    float
+        Wall time spent compiling in this call (s; 0 when everything was cached).
+
+    Raises
+    ------
+    PatternError
+        ``trailers`` is not an integer in range.
+    """
+    if not isinstance(trailers, (int, np.integer)) or isinstance(trailers, bool) \
+            or not 0 <= trailers <= MAX_TRAILERS:
+        raise PatternError(f'trailers must be an integer from 0 to {MAX_TRAILERS}, got '
+                           f'{trailers!r}')
+    before = compile_seconds()
+    for joints in range(int(trailers) + 1):
+        for branch in ('tan', 'cot'):
+            for flags in itertools.product((False, True), repeat=joints):
+                functions = chart_functions(Pattern(branch, flags))
+                if joints == trailers:
+                    functions.psi_levels()
+                    functions.theta_derivatives()
+    return compile_seconds() - before
 
 
 def _joint_name(joint: int) -> str:

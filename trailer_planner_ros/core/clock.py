@@ -8,6 +8,13 @@ trajectory optimiser's solver build, and says nothing about the search; a time l
 that counted it would refuse, in a fresh process, goals that the same search reaches in
 a warm one. Every deadline of the planner and its solvers is therefore a value of
 :func:`search_clock`, which stops while formulas compile.
+
+The compilation time is counted for the whole process (a thread that compiles stops
+every thread's search clock; the planning node plans on one thread). Inside
+:func:`compile_allowance` (the planner's :func:`.planner.plan` uses
+:data:`COMPILE_ALLOWANCE`) at most the given number of seconds is left out, so that
+one call stays bounded in wall time however many patterns it meets; what it compiled
+stays cached for the next call.
 """
 
 from __future__ import annotations
@@ -17,10 +24,26 @@ import threading
 import time
 from typing import Iterator
 
+__all__ = ['COMPILE_ALLOWANCE', 'compile_allowance', 'compile_seconds', 'compiling',
+           'search_clock']
+
+#: Most seconds of compilation one :func:`.planner.plan` call leaves out of its time
+#: limit (all 64 five-trailer patterns with their lazy functions compile in 63 s here).
+COMPILE_ALLOWANCE = 60.0
+
 _lock = threading.Lock()
 _compiling = 0          # nesting depth of :func:`compiling` (only the outermost counts)
 _compile_seconds = 0.0  # total wall time spent compiling chart formulas in this process
 _compile_started = 0.0
+_allowance = threading.local()  # (compile_seconds at entry, seconds) of compile_allowance
+
+
+def _now_and_compiled() -> tuple[float, float]:
+    """Return (perf_counter, compile seconds so far), read together under the lock."""
+    with _lock:
+        now = time.perf_counter()
+        running = now - _compile_started if _compiling else 0.0
+        return now, _compile_seconds + running
 
 
 @contextlib.contextmanager
@@ -40,17 +63,35 @@ def compiling() -> Iterator[None]:
                 _compile_seconds += time.perf_counter() - _compile_started
 
 
+@contextlib.contextmanager
+def compile_allowance(seconds: float) -> Iterator[None]:
+    """Leave at most ``seconds`` of compilation out of :func:`search_clock` (this thread).
+
+    Deadlines must be taken inside the context; nested contexts restore the outer one.
+    """
+    previous = getattr(_allowance, 'value', None)
+    _allowance.value = (_now_and_compiled()[1], float(seconds))
+    try:
+        yield
+    finally:
+        _allowance.value = previous
+
+
 def compile_seconds() -> float:
     """Return the wall time (s) this process has spent compiling chart formulas so far."""
-    with _lock:
-        running = time.perf_counter() - _compile_started if _compiling else 0.0
-        return _compile_seconds + running
+    return _now_and_compiled()[1]
 
 
 def search_clock() -> float:
-    """Return :func:`time.perf_counter` minus :func:`compile_seconds` (s).
+    """Return :func:`time.perf_counter` minus the compilation time left out (s).
 
-    Monotonic; it stands still while chart formulas compile. Deadlines of the planner
-    (``time_limit``) are measured on it.
+    Monotonic; it stands still while chart formulas compile (inside
+    :func:`compile_allowance`, until the allowance is used up). Deadlines of the
+    planner (``time_limit``) are measured on it.
     """
-    return time.perf_counter() - compile_seconds()
+    now, compiled = _now_and_compiled()
+    allowance = getattr(_allowance, 'value', None)
+    if allowance is None:
+        return now - compiled
+    base, seconds = allowance
+    return now - base - min(compiled - base, seconds)

@@ -63,7 +63,7 @@ from typing import Iterator
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .clock import search_clock
+from .clock import COMPILE_ALLOWANCE, compile_allowance, search_clock
 from .chart import Chart
 from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
                      UnreachableError)
@@ -896,8 +896,9 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         Wall-time budget of the search in s (> 0). Generous by default so that the gentle
         optimiser stops on its iteration bounds, not on the clock, even on a loaded machine.
         The one-time compilation of a chart's formulas (a pattern's first use in this
-        process, about 1 s for five trailers) is not counted (:mod:`.clock`), so the
-        first plans of a process may take longer than ``time_limit``.
+        process, about 1 s for five trailers) is not counted, up to
+        :data:`.clock.COMPILE_ALLOWANCE` s per call (:mod:`.clock`), so the first plans
+        of a process may take longer than ``time_limit``.
     max_charts : int
         Most charts of a chain (≥ 2).
     allow_fold : bool
@@ -971,16 +972,16 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     unit_goal[:2] = (zg[:2] - zs[:2]) / length
     if not np.all(np.isfinite(unit_goal[:2])):
         raise ConfigurationError('goal position minus start position overflows')
-    # The search's deadline is on the search clock: a chart's formulas compiled on its
-    # first use in this process do not use up the time limit (see .clock).
-    deadline = search_clock() + budget
-
-    # Steps 2–5: unit-model segments.
+    # Steps 2–5: unit-model segments. The search's deadline is on the search clock:
+    # chart formulas compiled on their first use in this process (up to
+    # COMPILE_ALLOWANCE seconds of them) do not use up the time limit (see .clock).
     if configuration_error(unit_start, unit_goal) == 0.0:
         raise UnreachableError('start and goal are the same configuration: nothing to plan '
                                '(a zero-length plan has no duration)')
-    pieces, reason = _plan_unit(unit_start, unit_goal, mode, length, deadline, max_charts,
-                                bool(allow_fold), bool(route))
+    with compile_allowance(COMPILE_ALLOWANCE):
+        deadline = search_clock() + budget
+        pieces, reason = _plan_unit(unit_start, unit_goal, mode, length, deadline, max_charts,
+                                    bool(allow_fold), bool(route))
 
     # Step 6: time scaling, from each segment's peak commands on the unit model. The
     # peaks and the efforts of all segments are evaluated together (one compiled pass

@@ -244,16 +244,18 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
     the ends s = 0, 1, then refined by three zooms (by 1/16) around each maximum. Each
     round of evaluations is one compiled pass per chart pattern for all the segments
     (:func:`.chart.psi_feedback_many`): a pass costs about 8 ms for five trailers
-    whatever its size up to a few hundred points, and a route plan has tens of
-    segments.
+    whatever its size up to a few hundred points (then about 35 µs per point), and a
+    route plan has tens of segments.
 
     Parameters
     ----------
     items : sequence of (Chart, KRTrajectory)
+        Each segment's chart and its KR path x(s), s in [0, 1], on the unit model.
     hitch_length : float
         L in m.
     efforts : sequence of float, optional
-        Efforts already known (finite values are kept, NaN ones computed).
+        Efforts already known, one per item (finite values are kept, non-finite ones
+        computed).
 
     Returns
     -------
@@ -261,6 +263,9 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
         Unit time; peak_v2 and the effort include L.
     """
     known = list(efforts) if efforts is not None else [math.nan] * len(items)
+    if len(known) != len(items):
+        raise ConfigurationError(f'unit_summaries needs one effort per segment, got '
+                                 f'{len(known)} for {len(items)}')
     first = first_round_points(EFFORT_PANELS, EFFORT_NODES)
     grid = np.concatenate([first, [0.0, 1.0]])
     # Step 1: every segment on the first-round points and the ends, in one pass each
