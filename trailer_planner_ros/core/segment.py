@@ -80,7 +80,7 @@ def _round_points(lefts: np.ndarray, widths: np.ndarray, nodes: int) -> np.ndarr
 
 
 def first_round_points(panels: int, nodes: int) -> np.ndarray:
-    """Return the points :func:`adaptive_rule` evaluates first, shape (3 panels nodes,)."""
+    """Return the points :func:`adaptive_rule` evaluates first, shape (3 · panels · nodes,)."""
     edges = np.linspace(0.0, 1.0, panels + 1)
     return _round_points(edges[:-1], np.diff(edges), nodes)
 
