@@ -863,6 +863,8 @@ def psi_feedback_many(charts: Sequence[Chart], xs: Sequence[np.ndarray]
     ------
     PatternError
         The charts do not share one pattern.
+    ConfigurationError
+        ``xs`` and ``charts`` differ in length.
     """
     if len(xs) != len(charts):
         raise ConfigurationError(f'psi_feedback_many needs one array of KR points per chart, '

@@ -158,6 +158,15 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
     return total_done, s[order], w[order]
 
 
+def _inverse_feedback(u1: np.ndarray, u2: np.ndarray, nu: np.ndarray, eta: np.ndarray,
+                      mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Invert u1 = ν v1 + η v2, u2 = μ v2 pointwise (inf or NaN on the boundary)."""
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        v2 = u2 / mu
+        v1 = (u1 - eta * v2) / nu
+    return v1, v2
+
+
 def unit_commands(chart: Chart, trajectory: KRTrajectory, s: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Evaluate configurations and unit-model car commands along a KR trajectory.
@@ -178,9 +187,7 @@ def unit_commands(chart: Chart, trajectory: KRTrajectory, s: np.ndarray
     """
     x, u1, u2 = trajectory.state_and_controls(np.reshape(s, -1))
     zeta, nu, eta, mu, _ = chart.psi_feedback(x, margins=False)
-    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-        v2 = u2 / mu
-        v1 = (u1 - eta * v2) / nu
+    v1, v2 = _inverse_feedback(u1, u2, nu, eta, mu)
     shape = np.shape(s)
     return zeta.reshape(shape + (chart.dimension,)), v1.reshape(shape), v2.reshape(shape)
 
@@ -225,10 +232,7 @@ def _commands_many(items: Sequence[tuple[Chart, KRTrajectory]], grids: Sequence[
             if value is None:
                 _, v1, v2 = unit_commands(items[k][0], items[k][1], grids[k])  # raises
             else:
-                _, nu, eta, mu = value
-                with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-                    v2 = u2 / mu
-                    v1 = (u1 - eta * v2) / nu
+                v1, v2 = _inverse_feedback(u1, u2, *value[1:])
             out[k] = (v1, v2)
     return out
 
@@ -499,6 +503,7 @@ class Segment:
 
     def peak_unit_commands(self) -> tuple[float, float]:
         """Return max |ṽ1| and max |L ṽ2| over the segment (unit time, :func:`unit_summaries`)."""
+        # (a known effort, 0, so that none is computed)
         return unit_summaries([(self.chart, self.trajectory)], self.hitch_length,
                               [0.0])[0][:2]
 
