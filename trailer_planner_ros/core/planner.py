@@ -81,6 +81,10 @@ from .solver import meeting_points, minimal_structure, project_to_endpoint, solv
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
            'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN']
 
+#: Most truncated charts :func:`select_chart` scores in its backtracking search (2^(n+2)
+#: − 4 are all there are; 252 for five trailers).
+_SELECT_EVALUATIONS = 256
+
 #: Planning modes.
 MODES = ('gentle', 'minimal')
 
@@ -192,29 +196,51 @@ def select_chart(za: np.ndarray, zb: np.ndarray) -> Chart | None:
 
     The branch of θ0 and then the kind of every joint are chosen in turn; joint i's
     margin depends only on joints 0..i, so each choice is made on the truncated
-    (i-trailer) system, keeping the option with the larger smaller margin of the two
-    configurations. Unit-model configurations, shape (n + 3,).
+    (i-trailer) system, preferring the option with the larger smaller margin of the two
+    configurations. Joint i's singular margin depends on the kinds of the joints below
+    it (through their feedback levels), so a choice that leaves no option for a later
+    joint is undone: the search goes depth first, best option first, and backtracks
+    (at most :data:`_SELECT_EVALUATIONS` truncated charts). Where the best option at
+    every joint leads through, the chart is the greedy choice. Unit-model
+    configurations, shape (n + 3,).
     """
     n = za.size - 3
-    best_branch, best_score = None, 0.0
-    for branch in ('tan', 'cot'):
-        score = _joint_score(za[:3], zb[:3], Pattern(branch, ()), 0)
-        if score > best_score:
-            best_branch, best_score = branch, score
-    if best_branch is None:
+    evaluations = [0]
+
+    def ranked(branch: str, flags: tuple[bool, ...]) -> list[tuple[bool, ...]]:
+        # The kinds of the next joint that contain both configurations, best first
+        # (a tie keeps the regular kind first).
+        joint = len(flags) + 1
+        scored = []
+        for option in (flags + (False,), flags + (True,)):
+            if evaluations[0] >= _SELECT_EVALUATIONS:
+                break
+            evaluations[0] += 1
+            score = _joint_score(za[:joint + 3], zb[:joint + 3], Pattern(branch, option),
+                                 joint)
+            if score > 0.0:
+                scored.append((score, option))
+        return [option for _, option in sorted(scored, key=lambda item: -item[0])]
+
+    def extend(branch: str, flags: tuple[bool, ...]) -> tuple[bool, ...] | None:
+        # Step 2: depth first over the joints' kinds.
+        if len(flags) == n:
+            return flags
+        for option in ranked(branch, flags):
+            found = extend(branch, option)
+            if found is not None:
+                return found
         return None
-    flags: list[bool] = []
-    for i in range(1, n + 1):
-        choice, choice_score = None, 0.0
-        for flag in (False, True):
-            pattern = Pattern(best_branch, tuple(flags + [flag]))
-            score = _joint_score(za[:i + 3], zb[:i + 3], pattern, i)
-            if score > choice_score:
-                choice, choice_score = flag, score
-        if choice is None:
-            return None
-        flags.append(choice)
-    return Chart(za, Pattern(best_branch, tuple(flags)))
+
+    # Step 1: the branches of θ0 that contain both, best first.
+    branches = sorted(((score, branch) for branch in ('tan', 'cot')
+                       if (score := _joint_score(za[:3], zb[:3], Pattern(branch, ()), 0))
+                       > 0.0), key=lambda item: -item[0])
+    for _, branch in branches:
+        flags = extend(branch, ())
+        if flags is not None:
+            return Chart(za, Pattern(branch, flags))
+    return None
 
 
 def _joint_score(za: np.ndarray, zb: np.ndarray, pattern: Pattern, joint: int) -> float:

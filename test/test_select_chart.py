@@ -1,0 +1,81 @@
+"""Tests of the chart selection (:func:`select_chart`): its backtracking search is complete."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from trailer_planner_ros.core import Pattern
+from trailer_planner_ros.core.planner import _joint_score, select_chart
+
+#: A five-trailer pair (unit model) where the best-scoring kind of some joint leaves no
+#: kind for a later one: the chart needs a choice that is not the best at its joint.
+_START_HITCHES = [0.23, -0.75, 1.36, -0.13, -1.35]
+_GOAL_HITCHES = [-0.15, -0.94, 1.27, -0.51, -1.64]
+BACKTRACK_START = np.concatenate([[0.0, 0.0, -0.82], -0.82 + np.cumsum(_START_HITCHES)])
+BACKTRACK_GOAL = np.concatenate([[0.75, -0.15, -0.82], -0.82 + np.cumsum(_GOAL_HITCHES)])
+
+
+def contains(za, zb, branch, flags) -> bool:
+    """Tell whether the chart of (branch, flags) at za holds zb (select_chart's criterion)."""
+    return all(_joint_score(za[:i + 3], zb[:i + 3], Pattern(branch, flags[:i]), i) > 0.0
+               for i in range(len(flags) + 1))
+
+
+def greedy(za, zb):
+    """Choose the best-scoring option at every joint, never backtracking (None at a dead end)."""
+    n = za.size - 3
+    scores = {b: _joint_score(za[:3], zb[:3], Pattern(b, ()), 0) for b in ('tan', 'cot')}
+    branch = max(scores, key=scores.get)
+    if scores[branch] <= 0.0:
+        return None
+    flags: tuple = ()
+    for i in range(1, n + 1):
+        options = {f: _joint_score(za[:i + 3], zb[:i + 3], Pattern(branch, flags + (f,)), i)
+                   for f in (False, True)}
+        best = max(options, key=options.get)
+        if options[best] <= 0.0:
+            return None
+        flags += (best,)
+    return branch, flags
+
+
+def test_backtracking_finds_a_chart_the_greedy_choice_misses():
+    assert greedy(BACKTRACK_START, BACKTRACK_GOAL) is None
+    chart = select_chart(BACKTRACK_START, BACKTRACK_GOAL)
+    assert chart is not None
+    assert contains(BACKTRACK_START, BACKTRACK_GOAL, chart.pattern.branch,
+                    chart.pattern.singular)
+    assert np.all(chart.margins(np.stack([BACKTRACK_START, BACKTRACK_GOAL])) > 0.0)
+
+
+@pytest.mark.parametrize('n', [3, 4, 5])
+def test_selection_is_complete_and_greedy_where_greedy_succeeds(n):
+    # Seeded pairs a short hitch change apart, as the spans of a chain or a route: a
+    # chart is returned exactly when some pattern contains both ends, and it is the
+    # greedy one whenever the greedy choice gets through.
+    rng = np.random.default_rng(40 + n)
+    found = backtracked = 0
+    for _ in range(30):
+        hitch = rng.uniform(-2.0, 2.0, n)
+        theta0 = rng.uniform(-1.0, 1.0)
+        za = np.concatenate([[0.0, 0.0, theta0], theta0 + np.cumsum(hitch)])
+        zb = np.concatenate([rng.uniform(-1.0, 1.0, 2), [theta0],
+                             theta0 + np.cumsum(hitch + rng.uniform(-0.8, 0.8, n))])
+        exists = any(contains(za, zb, branch, flags) for branch in ('tan', 'cot')
+                     for flags in itertools.product((False, True), repeat=n))
+        chart = select_chart(za, zb)
+        assert (chart is not None) == exists
+        if chart is None:
+            continue
+        found += 1
+        pattern = (chart.pattern.branch, chart.pattern.singular)
+        assert contains(za, zb, *pattern)
+        choice = greedy(za, zb)
+        if choice is not None:
+            assert pattern == choice
+        else:
+            backtracked += 1
+    assert found >= 20
+    if n >= 4:
+        assert backtracked >= 1  # (seeded: one pair each for four and five trailers)
