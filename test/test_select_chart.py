@@ -79,3 +79,24 @@ def test_selection_is_complete_and_greedy_where_greedy_succeeds(n):
     assert found >= 20
     if n >= 4:
         assert backtracked >= 1  # (seeded: one pair each for four and five trailers)
+
+
+def _train(xy, theta0, hitches):
+    return np.concatenate([xy, [theta0], theta0 + np.cumsum(hitches)])
+
+
+def test_through_selects_a_chart_that_holds_the_configurations_between():
+    # A three-trailer span whose middle configuration lies outside the ends' chart.
+    hitch = np.array([1.75, 1.92, -1.73])
+    za = _train([0.0, 0.0], 0.47, hitch)
+    zb = _train([0.5, 0.0], 0.47, hitch + [-0.12, 0.45, 0.01])
+    zm = _train([0.25, 0.0], 0.47, hitch + [-0.15, 0.4, 0.23])
+    ends = select_chart(za, zb)
+    assert ends is not None and np.min(ends.margins(zm)) <= 0.0
+    chart = select_chart(za, zb, through=zm[None])
+    assert chart is not None and chart.pattern != ends.pattern
+    assert np.min(chart.margins(np.stack([za, zb, zm]))) > 0.05
+    # θ0 = π/2 + 0.1 is outside this sheet's tan charts, θ0 = 0 outside every cot chart.
+    blocked = np.stack([_train([0.0, 0.0], np.pi / 2 + 0.1, hitch),
+                        _train([0.0, 0.0], 0.0, hitch)])
+    assert select_chart(za, zb, through=blocked) is None

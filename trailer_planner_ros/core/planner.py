@@ -7,7 +7,8 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    hitch length L so that the paper's unit model applies.
 2. **One chart if possible.** A chart is chosen joint by joint (base branch, then R or S
    at every joint) so that start and goal lie on the same sheets with the largest
-   margin (:func:`select_chart`). Inside one chart ψ is defined on all of ℝ^{n+3}, so
+   margin, backtracking where a choice leaves none for a later joint
+   (:func:`select_chart`). Inside one chart ψ is defined on all of ℝ^{n+3}, so
    every KR path maps back into the chart.
 3. **Polynomial steering in KR coordinates.** ``mode='minimal'``: the paper's controls
    (u2 = b0, u1 of degree n + 1) by :func:`.solver.solve_minimal` (closed form or
@@ -191,7 +192,8 @@ def configuration_error(a: np.ndarray, b: np.ndarray) -> float:
 
 
 # -- step 2: chart selection -----------------------------------------------------------------
-def select_chart(za: np.ndarray, zb: np.ndarray) -> Chart | None:
+def select_chart(za: np.ndarray, zb: np.ndarray, through: np.ndarray | None = None
+                 ) -> Chart | None:
     """Return a chart based at ``za`` that also contains ``zb``, or None.
 
     The branch of θ0 and then the kind of every joint are chosen in turn; joint i's
@@ -202,10 +204,16 @@ def select_chart(za: np.ndarray, zb: np.ndarray) -> Chart | None:
     joint is undone: the search goes depth first, best option first, and backtracks
     (at most :data:`_SELECT_EVALUATIONS` truncated charts). Where the best option at
     every joint leads through, the chart is the greedy choice. Unit-model
-    configurations, shape (n + 3,).
+    configurations, shape (n + 3,); ``through``, shape (m, n + 3), optional: more
+    configurations the chart must contain (the margins scored are those of all).
     """
     n = za.size - 3
     evaluations = [0]
+    extra = None if through is None else np.asarray(through, dtype=float).reshape(-1, n + 3)
+
+    def score(joint: int, pattern: Pattern) -> float:
+        return _joint_score(za[:joint + 3], zb[:joint + 3], pattern, joint,
+                            None if extra is None else extra[:, :joint + 3])
 
     def ranked(branch: str, flags: tuple[bool, ...]) -> list[tuple[bool, ...]]:
         # The kinds of the next joint that contain both configurations, best first
@@ -216,10 +224,9 @@ def select_chart(za: np.ndarray, zb: np.ndarray) -> Chart | None:
             if evaluations[0] >= _SELECT_EVALUATIONS:
                 break
             evaluations[0] += 1
-            score = _joint_score(za[:joint + 3], zb[:joint + 3], Pattern(branch, option),
-                                 joint)
-            if score > 0.0:
-                scored.append((score, option))
+            value = score(joint, Pattern(branch, option))
+            if value > 0.0:
+                scored.append((value, option))
         return [option for _, option in sorted(scored, key=lambda item: -item[0])]
 
     def extend(branch: str, flags: tuple[bool, ...]) -> tuple[bool, ...] | None:
@@ -233,9 +240,9 @@ def select_chart(za: np.ndarray, zb: np.ndarray) -> Chart | None:
         return None
 
     # Step 1: the branches of θ0 that contain both, best first.
-    branches = sorted(((score, branch) for branch in ('tan', 'cot')
-                       if (score := _joint_score(za[:3], zb[:3], Pattern(branch, ()), 0))
-                       > 0.0), key=lambda item: -item[0])
+    branches = sorted(((value, branch) for branch in ('tan', 'cot')
+                       if (value := score(0, Pattern(branch, ()))) > 0.0),
+                      key=lambda item: -item[0])
     for _, branch in branches:
         flags = extend(branch, ())
         if flags is not None:
@@ -243,18 +250,20 @@ def select_chart(za: np.ndarray, zb: np.ndarray) -> Chart | None:
     return None
 
 
-def _joint_score(za: np.ndarray, zb: np.ndarray, pattern: Pattern, joint: int) -> float:
+def _joint_score(za: np.ndarray, zb: np.ndarray, pattern: Pattern, joint: int,
+                 through: np.ndarray | None = None) -> float:
     """Score min(margin of za, margin of zb) at ``joint`` in the chart of ``pattern`` at za.
 
     0 when the chart does not contain both, or when going from za to zb inside the
-    chart's sheet would fold the hitch (carry θ_j − θ_{j−1} through ±π).
+    chart's sheet would fold the hitch (carry θ_j − θ_{j−1} through ±π). ``through``
+    (m, joint + 3): more configurations whose margins count in the minimum.
     """
     try:
         chart = Chart(za, pattern)
     except ChartDomainError:
         return 0.0
-    margins = chart.margins(np.stack([za, zb]))
-    score = float(min(margins[0, joint], margins[1, joint]))
+    points = np.stack([za, zb]) if through is None else np.vstack([za, zb, through])
+    score = float(np.min(chart.margins(points)[:, joint]))
     if score <= 0.0 or joint == 0:
         return max(score, 0.0)
     representative = chart.psi(chart.phi(zb, check=False))
@@ -782,8 +791,10 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
                   exact_end: bool = False) -> _Piece:
     """Return the segment that follows the forward motion from a to b (or back), made exact.
 
-    Step 1: the chart of the span (based at its start) and the motion's KR controls at
-    Chebyshev points: with v2 = ±distance and the law's v1 = κ(ζ) v2
+    Step 1: the chart of the span (based at its start; where the motion between the
+    ends leaves the chart of the ends, one that contains the motion's nodes too,
+    :func:`select_chart` with ``through``) and the motion's KR controls at Chebyshev
+    points: with v2 = ±distance and the law's v1 = κ(ζ) v2
     (:class:`.route.SteeringLaw`), u1 = (ν κ + η) v2 and u2 = μ v2. Step 2:
     their Chebyshev interpolants of degree :data:`_MOTION_DEGREE` (u1 and u2, so the
     quadratures stay polynomial), which end near the span's end. Step 3: the minimum-norm
@@ -795,14 +806,27 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
     five-trailer plans (the plan's own end check needs 1e-9).
     """
     za, zb = (b, a) if reverse else (a, b)
-    chart = select_chart(za, zb)
-    if chart is None:
-        raise UnreachableError('no single chart contains both ends of a span of the motion')
-    flags = chart.pattern.singular
     nodes = 0.5 - 0.5 * np.cos(np.pi * (np.arange(_MOTION_NODES) + 0.5) / _MOTION_NODES)
     try:
         zeta = forward_motion(a, distance, nodes, reverse, law)
-        nu, eta, mu = chart.feedback(zeta)
+    except ConfigurationError as exc:
+        raise UnreachableError(f'the motion could not be sampled: {exc}') from None
+    # The chart of the span's ends; where the motion between them leaves it, the chart
+    # that contains the motion's nodes too (none: the span is split).
+    chart = select_chart(za, zb)
+    if chart is None:
+        raise UnreachableError('no single chart contains both ends of a span of the motion')
+    try:
+        levels = chart.feedback(zeta)
+    except ChartDomainError:
+        levels = None
+        chart = select_chart(za, zb, through=zeta)
+        if chart is None:
+            raise UnreachableError('no single chart contains both ends of a span of the '
+                                   'motion and the motion between them') from None
+    flags = chart.pattern.singular
+    try:
+        nu, eta, mu = chart.feedback(zeta) if levels is None else levels
         speed = -distance if reverse else distance
         # The steering law's yaw rate is v1 = κ(ζ) v2, so u1 = (ν κ + η) v2.
         u1 = np.polynomial.chebyshev.chebfit(2.0 * nodes - 1.0,
