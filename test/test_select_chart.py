@@ -1,12 +1,14 @@
-"""Tests of the chart selection (:func:`select_chart`): its backtracking search is complete."""
+"""Tests of the chart selection (:func:`select_chart`): backtracking, charts that hold a path."""
 
 import itertools
 
 import numpy as np
 import pytest
 
-from trailer_planner_ros.core import Pattern
-from trailer_planner_ros.core.planner import _joint_score, select_chart
+from trailer_planner_ros.core import ChartDomainError, Pattern
+from trailer_planner_ros.core.planner import (_MOTION_NODES, _joint_score, _motion_piece,
+                                              select_chart)
+from trailer_planner_ros.core.route import MeanHeading, drive_forward, forward_motion
 
 #: A five-trailer pair (unit model) where the best-scoring kind of some joint leaves no
 #: kind for a later one: the chart needs a choice that is not the best at its joint.
@@ -100,3 +102,22 @@ def test_through_selects_a_chart_that_holds_the_configurations_between():
     blocked = np.stack([_train([0.0, 0.0], np.pi / 2 + 0.1, hitch),
                         _train([0.0, 0.0], 0.0, hitch)])
     assert select_chart(za, zb, through=blocked) is None
+
+
+def test_motion_piece_takes_a_chart_that_holds_the_motion():
+    # A five-trailer route piece (1/32 hitch length under the straightening law) whose
+    # motion leaves the chart of its two ends: the piece is planned in one that holds
+    # the motion's nodes too.
+    a = np.array([0.0, 0.0, -0.689, -2.342, -3.209, -2.212, -2.466, -4.351])
+    b = drive_forward(a, 0.03125, MeanHeading())
+    nodes = 0.5 - 0.5 * np.cos(np.pi * (np.arange(_MOTION_NODES) + 0.5) / _MOTION_NODES)
+    motion = forward_motion(a, 0.03125, nodes, False, MeanHeading())
+    ends = select_chart(a, b)
+    with pytest.raises(ChartDomainError, match='outside chart'):
+        ends.feedback(motion)
+    piece = _motion_piece(a, b, 0.03125, False, MeanHeading(), 1.0, False)
+    assert piece.chart.pattern != ends.pattern
+    assert np.min(piece.chart.margins(motion)) > 0.0
+    assert piece.margin >= 1e-3
+    end = piece.chart.psi(piece.trajectory(np.array([1.0])))[0]
+    assert np.max(np.abs(end - b)) < 1e-9
