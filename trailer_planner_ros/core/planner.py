@@ -82,8 +82,8 @@ from .solver import meeting_points, minimal_structure, project_to_endpoint, solv
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
            'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN']
 
-#: Most truncated charts :func:`select_chart` scores in its backtracking search (2^(n+2)
-#: − 4 are all there are; 252 for five trailers).
+#: Most truncated charts :func:`select_chart` scores in its backtracking search (there
+#: are 2^(n+2) − 4 in all: 124 for five trailers, 252 for six).
 _SELECT_EVALUATIONS = 256
 
 #: Planning modes.
