@@ -27,12 +27,14 @@ import sys
 import time
 import warnings
 
-import numpy as np
-
-from trailer_planner_ros.core import TrailerPlannerError, plan
-from trailer_planner_ros.core import planner as planner_module
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import single_thread  # noqa: E402,F401  (before numpy: one BLAS thread per process)
+
+import numpy as np  # noqa: E402
+
+from trailer_planner_ros.core import TrailerPlannerError, plan  # noqa: E402
+from trailer_planner_ros.core import planner as planner_module  # noqa: E402
+
 from bench_planner import FIGURES, random_case  # noqa: E402  (the same cases)
 
 #: Wall and CPU seconds spent inside gentle_controls during the current plan() call.

@@ -14,13 +14,18 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
+import sys
 import time
 import warnings
 
-import numpy as np
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import single_thread  # noqa: E402,F401  (before numpy: one BLAS thread per process)
 
-from trailer_planner_ros.core import TrailerPlannerError, plan
+import numpy as np  # noqa: E402
+
+from trailer_planner_ros.core import TrailerPlannerError, plan  # noqa: E402
 
 _GOAL = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
 #: The paper's Figures 1 and 2 (start, goal); bench_gentle.py times them too.

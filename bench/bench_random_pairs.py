@@ -34,9 +34,11 @@ import sys
 import time
 import warnings
 
-import numpy as np
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import single_thread  # noqa: E402,F401  (before numpy: one BLAS thread per process)
+
+import numpy as np  # noqa: E402
+
 from bench_planner import random_case  # noqa: E402
 from trailer_planner_ros.core import TrailerPlannerError, execute, plan  # noqa: E402
 from trailer_planner_ros.core.planner import configuration_error  # noqa: E402

@@ -55,11 +55,12 @@ import traceback
 from typing import Any, Callable, Iterator, Sequence
 import warnings
 
-import numpy as np
-
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(_HERE))
 sys.path.insert(0, _HERE)
+import single_thread  # noqa: E402,F401  (before numpy: one BLAS thread per process)
+
+import numpy as np  # noqa: E402
 
 from trailer_planner_ros.core import (TrailerPlannerError, compile_charts, execute,  # noqa: E402
                                       plan)

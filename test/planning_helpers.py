@@ -21,3 +21,8 @@ def print_and_return(value: int, time_limit: float) -> int:
     """Print to stdout (which must not corrupt the reply stream), then return ``value``."""
     print('noise on stdout')
     return value
+
+
+def environment_value(name: str, time_limit: float) -> str | None:
+    """Return the worker's environment variable ``name`` (None when unset)."""
+    return os.environ.get(name)

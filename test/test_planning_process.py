@@ -83,3 +83,18 @@ def test_a_closed_worker_refuses_calls():
     process.close()
     with pytest.raises(PlanningProcessError, match='shut down'):
         process.run(plan, START, GOAL, duration=1.0, time_limit=1.0)
+
+
+def test_the_worker_runs_one_blas_thread_unless_the_caller_chose(monkeypatch):
+    import planning_helpers
+    monkeypatch.setenv('PYTHONPATH', HERE)
+    monkeypatch.delenv('OPENBLAS_NUM_THREADS', raising=False)
+    monkeypatch.setenv('OMP_NUM_THREADS', '2')
+    process = PlanningProcess()
+    try:
+        assert process.run(planning_helpers.environment_value, 'OPENBLAS_NUM_THREADS',
+                           time_limit=5.0) == '1'
+        assert process.run(planning_helpers.environment_value, 'OMP_NUM_THREADS',
+                           time_limit=5.0) == '2'
+    finally:
+        process.close()

@@ -150,3 +150,40 @@ def test_reanchoring_accepts_the_fallback_tolerance_where_rounding_needs_it():
                                      segment.trajectory.end, moved.trajectory.controls)
         assert residual <= REANCHOR_FALLBACK_TOLERANCE
         state = trajectory.zeta[np.searchsorted(trajectory.t, segment.t_end)]
+
+
+def test_reanchoring_tries_plain_gauss_newton_steps_where_the_damped_ones_stall(monkeypatch):
+    """The order of the attempts: damped, plain-then-damped, then the fallback tolerance."""
+    from trailer_planner_ros.core import PlanningError
+    from trailer_planner_ros.core import segment as segment_module
+    from trailer_planner_ros.core.solver import TOLERANCE, endpoint_residual
+    result = plan(*FIGURE_1, duration=1.0)
+    segment = result.segments[0]
+    real = segment_module.project_to_endpoint
+    attempts = []
+
+    def damped_steps_stall(*args, **kwargs):
+        attempts.append((kwargs['tolerance'], kwargs['undamped_steps']))
+        if kwargs['undamped_steps'] == 0:
+            raise PlanningError('end-point projection did not converge (simulated stall)')
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(segment_module, 'project_to_endpoint', damped_steps_stall)
+    moved = segment.reanchored(result.start + 1e-7)
+    assert attempts == [(TOLERANCE, 0), (TOLERANCE, segment_module.REANCHOR_UNDAMPED_STEPS)]
+    residual = endpoint_residual(segment.chart.pattern.singular, moved.trajectory.start,
+                                 segment.trajectory.end, moved.trajectory.controls)
+    assert residual <= TOLERANCE
+
+    # When every attempt fails, the last one's error comes through.
+    def every_attempt_stalls(*args, **kwargs):
+        attempts.append((kwargs['tolerance'], kwargs['undamped_steps']))
+        raise PlanningError('end-point projection did not converge')
+
+    monkeypatch.setattr(segment_module, 'project_to_endpoint', every_attempt_stalls)
+    attempts.clear()
+    with pytest.raises(PlanningError, match='did not converge'):
+        segment.reanchored(result.start + 1e-7)
+    assert len(attempts) == 4
+    assert attempts[-1] == (segment_module.REANCHOR_FALLBACK_TOLERANCE,
+                            segment_module.REANCHOR_UNDAMPED_STEPS)

@@ -28,7 +28,7 @@ from typing import Any, BinaryIO, Optional
 
 from .core.clock import COMPILE_ALLOWANCE
 
-__all__ = ['PlanningProcess', 'PlanningProcessError', 'GRACE']
+__all__ = ['PlanningProcess', 'PlanningProcessError', 'GRACE', 'WORKER_ENVIRONMENT']
 
 #: Seconds a call may overrun its time limit before the worker is ended: the plan's
 #: summary after the search (seconds for a route plan of tens of segments), and the
@@ -38,6 +38,12 @@ __all__ = ['PlanningProcess', 'PlanningProcessError', 'GRACE']
 GRACE = 30.0 + COMPILE_ALLOWANCE
 #: Seconds the worker gets to start and import the core.
 START_TIMEOUT = 60.0
+#: Environment variables the worker gets unless the caller's environment sets them: one
+#: BLAS thread. The planner's matrices are small; OpenBLAS's default of one thread per
+#: core made no plan faster (five-trailer route plans: the same wall time, 1.5 times
+#: the CPU time) and would take the core the node's command timer runs on.
+WORKER_ENVIRONMENT = {'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1',
+                      'MKL_NUM_THREADS': '1'}
 _HEADER = struct.Struct('!Q')
 
 
@@ -88,7 +94,7 @@ class PlanningProcess:
 
     def _start(self) -> None:
         package_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        env = dict(os.environ)
+        env = dict(WORKER_ENVIRONMENT, **os.environ)
         env['PYTHONPATH'] = os.pathsep.join(
             [package_root] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
         self._process = subprocess.Popen(

@@ -21,11 +21,11 @@ from numpy.polynomial import legendre
 from .chart import Chart, psi_feedback_many
 from .errors import ConfigurationError, PlanningError
 from .quadrature import KRTrajectory, kr_trajectory
-from .solver import project_to_endpoint
+from .solver import TOLERANCE, project_to_endpoint
 
 __all__ = ['Segment', 'adaptive_rule', 'first_round_points', 'gauss_nodes', 'unit_commands',
            'unit_effort', 'unit_summaries',
-           'REANCHOR_ITERATIONS', 'REANCHOR_FALLBACK_TOLERANCE']
+           'REANCHOR_ITERATIONS', 'REANCHOR_FALLBACK_TOLERANCE', 'REANCHOR_UNDAMPED_STEPS']
 
 #: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
 #: converges in one or two; a straightening route's motion segment, u1 and u2 of degree
@@ -37,6 +37,11 @@ REANCHOR_ITERATIONS = 40
 #: route (u1 and u2 of degree 16) stalled between 1.2e-10 and 9.5e-10 in four closed-loop
 #: executions of four-trailer plans (one-off trials).
 REANCHOR_FALLBACK_TOLERANCE = 1e-9
+#: Plain Gauss–Newton steps of :meth:`Segment.reanchored`'s second attempt (the damped
+#: correction failed): as for the route's motion pieces (:func:`.solver.project_to_endpoint`
+#: ``undamped_steps``). A five-trailer route plan's closed-loop execution stalled at a
+#: relative residual of 2e-8 with the damped steps alone.
+REANCHOR_UNDAMPED_STEPS = 12
 
 
 @functools.lru_cache(maxsize=32)
@@ -427,17 +432,24 @@ class Segment:
         if np.array_equal(p, self.trajectory.start):
             return self
         flags = self.chart.pattern.singular
-        try:
-            controls = project_to_endpoint(flags, p, self.trajectory.end,
-                                           self.trajectory.controls,
-                                           max_iterations=REANCHOR_ITERATIONS)
-        except PlanningError:
-            # The rounding of a violent segment's end-point map can sit just above
-            # 1e-12 (2.6e-12 on one minimal plan of the comparison): accept the fallback.
-            controls = project_to_endpoint(flags, p, self.trajectory.end,
-                                           self.trajectory.controls,
-                                           max_iterations=REANCHOR_ITERATIONS,
-                                           tolerance=REANCHOR_FALLBACK_TOLERANCE)
+        # Step 1: damped minimum-norm steps to 1e-12. Step 2, where the damping stalls
+        # along nearly singular directions of the end-point map: plain steps first, then
+        # damped ones. Step 3: the same two to the fallback tolerance, for an end-point
+        # map whose rounding sits just above 1e-12 (2.6e-12 on one minimal plan of the
+        # comparison).
+        attempts = ((TOLERANCE, 0), (TOLERANCE, REANCHOR_UNDAMPED_STEPS),
+                    (REANCHOR_FALLBACK_TOLERANCE, 0),
+                    (REANCHOR_FALLBACK_TOLERANCE, REANCHOR_UNDAMPED_STEPS))
+        for k, (tolerance, undamped) in enumerate(attempts):
+            try:
+                controls = project_to_endpoint(flags, p, self.trajectory.end,
+                                               self.trajectory.controls,
+                                               max_iterations=REANCHOR_ITERATIONS,
+                                               tolerance=tolerance, undamped_steps=undamped)
+                break
+            except PlanningError:
+                if k == len(attempts) - 1:
+                    raise
         return replace(self, trajectory=kr_trajectory(flags, p, controls))
 
     def local_time(self, t: ArrayLike) -> np.ndarray:
