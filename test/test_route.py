@@ -8,7 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from trailer_planner_ros.core import ConfigurationError, UnreachableError, execute, plan
+from trailer_planner_ros.core import (ConfigurationError, PlanningError, UnreachableError,
+                                      execute, plan)
+from trailer_planner_ros.core import planner as planner_module
 from trailer_planner_ros.core.planner import configuration_error
 from trailer_planner_ros.core.route import (STEERING_GAIN, LineTracking, MeanHeading,
                                             car_position, drive_forward, forward_curvature,
@@ -218,3 +220,24 @@ def test_the_route_keeps_to_the_time_limit():
                        'time limit stopped the straightening route after 0 of its'):
         plan(start, goal, mode='minimal', duration=1.0, max_charts=2, time_limit=1e-3)
     assert time.perf_counter() - began < 5.0
+
+
+@pytest.mark.timeout(300)
+def test_the_route_ends_at_a_goal_where_psi_is_steep(monkeypatch):
+    """Five-trailer pair 429 of the benchmark: its last piece's KR end, mapped back, is checked.
+
+    Without that check (tolerance raised to infinity) the route's last motion piece meets
+    φ(goal) to 1e-12 relative yet ends micrometres from the goal, and the planner refuses
+    its own plan; with it, the span is halved until the end is exact.
+    """
+    start, goal = _benchmark_pair(5, 85)
+    monkeypatch.setattr(planner_module, '_ROUTE_END_TOLERANCE', math.inf)
+    with pytest.raises(PlanningError, match='planned end configuration misses the goal by'):
+        plan(start, goal, mode='minimal', duration=1.0, max_charts=2, time_limit=60.0)
+    monkeypatch.undo()
+    result = plan(start, goal, mode='minimal', duration=1.0, max_charts=2, time_limit=60.0)
+    assert result.reason.startswith('straightening route of ')
+    assert configuration_error(result.segments[-1].configuration(
+        np.array(result.duration)), goal) <= 1e-9
+    trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
+    assert configuration_error(trajectory.final, goal) <= 1e-7

@@ -133,6 +133,11 @@ _MOTION_UNDAMPED_STEPS = 12
 _MOTION_SAMPLES = 65
 #: Relative end-point residual first tried for the piece that ends at the goal.
 _MOTION_END_TOLERANCE = 1e-14
+#: Relative end-point residual a motion piece is held to where 1e-12 is below the
+#: rounding of its quadratures (stalls between 1.7e-12 and 1.7e-11 in five-trailer
+#: routes of the 500-pair benchmark): such a piece is kept only where its end, mapped
+#: back by ψ, lies within _ROUTE_END_TOLERANCE of the span's end configuration.
+_MOTION_FALLBACK_TOLERANCE = 1e-10
 #: Times a failing forward span of the straightening route may be halved, in depth: the
 #: car's first swing under the steering law (its hitch angle can change by 1.4 rad in
 #: 0.3 hitch lengths) needed pieces of 1/64 of a way point's step in two of six
@@ -149,6 +154,11 @@ _ROUTE_MIDDLE_BUDGET = 8
 _TRACK_STEP = 2.0
 _TRACK_TOLERANCE = 1e-2
 _JOIN_DISTANCE = 4.0
+#: Largest distance (m, rad, unit model) of the straightening route's last piece's end
+#: from the goal before a correcting segment is added (:func:`_plan_route` Step 4): a
+#: tenth of the plan's own :data:`GOAL_TOLERANCE`, which the scaling to the hitch
+#: length must still meet.
+_ROUTE_END_TOLERANCE = 0.1 * GOAL_TOLERANCE
 
 
 class _Piece:
@@ -630,7 +640,13 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     Step 3: each piece of a motion by :func:`_plan_forward_span` (the goal's motions run
     backwards), the joining span like a chain's span, all in minimal mode whatever
     ``mode`` (``mode`` is unused: a route plan is not a least-effort plan, and its
-    reason says so). The plan ends exactly at zb.
+    reason says so). Step 4: the end. The last piece ends at φ(zb) to a relative 1e-12
+    of the largest KR coordinate of its path, which near a chart boundary can be 3e4
+    while ψ is steep at zb: two five-trailer plans of the 500-pair benchmark ended
+    4.5e-9 and 3e-6 from the goal. Where it misses by more than
+    :data:`_ROUTE_END_TOLERANCE`, one more span from where it ends to zb (a chain's
+    span; a short one, in the chart that suits its two ends best). The plan ends
+    exactly at zb.
     """
     ahead_a = forward_way_points(za, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
     ahead_b = forward_way_points(zb, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
@@ -679,6 +695,27 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                                    f'{ahead_a.distance:g} from the start, {travel:g} in the '
                                    f'middle, {ahead_b.distance:g} from the goal): '
                                    f'{exc}') from None
+    # Step 4: a correcting span where the last piece's end misses zb.
+    last = pieces[-1]
+    end = last.chart.psi(last.trajectory.end)
+    miss = configuration_error(end, zb)
+    if miss > _ROUTE_END_TOLERANCE:
+        # In the last piece's chart first (its closed loop passed the gain check there;
+        # the short path stays near zb's KR coordinates), else a chain's span.
+        try:
+            pieces += _plan_in_chart(last.chart, end, zb, 'minimal', hitch_length, deadline,
+                                     allow_fold)
+        except UnreachableError as first:
+            failures.append(str(first))
+            try:
+                pieces += _plan_span(end, zb, 'minimal', hitch_length, deadline, allow_fold,
+                                     [_ROUTE_MIDDLE_BUDGET], failures)
+            except UnreachableError as exc:
+                raise UnreachableError(f'the straightening route ends {miss:.3g} from the '
+                                       f'goal and the span that would correct it failed: '
+                                       f'{exc}') from None
+        pieces[-1].reason = (f'straightening route: correction of the last piece\'s end, '
+                             f'{miss:.3g} from the goal')
     return pieces, (f'straightening route of {len(spans)} spans in minimal mode (forward '
                     f'{ahead_a.distance:g} hitch lengths from the start, {travel:g} in the '
                     f'middle, {ahead_b.distance:g} to the goal), {len(pieces)} segments, '
@@ -843,14 +880,35 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
                                                undamped_steps=_MOTION_UNDAMPED_STEPS)
             except PlanningError:
                 pass
+        verify = exact_end
         if controls is None:
-            controls = project_to_endpoint(flags, p, q, guess,
-                                           max_iterations=_MOTION_ITERATIONS,
-                                           undamped_steps=_MOTION_UNDAMPED_STEPS)
+            try:
+                controls = project_to_endpoint(flags, p, q, guess,
+                                               max_iterations=_MOTION_ITERATIONS,
+                                               undamped_steps=_MOTION_UNDAMPED_STEPS)
+            except PlanningError as exc:
+                # Stalled above 1e-12 at the rounding floor of the quadratures: again
+                # to _MOTION_FALLBACK_TOLERANCE (plain steps from the guess), accepted
+                # only where the end, mapped back, is verified below.
+                try:
+                    controls = project_to_endpoint(flags, p, q, guess, max_iterations=1,
+                                                   tolerance=_MOTION_FALLBACK_TOLERANCE,
+                                                   undamped_steps=_MOTION_UNDAMPED_STEPS)
+                except PlanningError:
+                    raise exc from None
+                verify = True
         trajectory = kr_trajectory(flags, p, controls)
     except (ChartDomainError, ConfigurationError, PlanningError, np.linalg.LinAlgError) as exc:
         raise UnreachableError(f'the motion in chart {chart.pattern} could not be made exact: '
                                f'{exc}') from None
+    if verify:
+        # The end in configurations: ψ can be steep at zb (see _plan_route Step 4); a
+        # shorter piece (the span halved) has smaller KR coefficients and less rounding.
+        miss = configuration_error(chart.psi(trajectory.end), zb)
+        if miss > _ROUTE_END_TOLERANCE:
+            what = 'that ends at the goal' if exact_end else 'projected to 1e-10'
+            raise UnreachableError(f'the motion piece {what} misses its end configuration '
+                                   f'by {miss:.3g} (rounding of its KR end point mapped back)')
     floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(chart.margins(np.stack([za, zb])))))
     if not allow_fold:
         _check_no_fold(chart, trajectory, za)
