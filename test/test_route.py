@@ -226,11 +226,12 @@ def test_the_route_keeps_to_the_time_limit():
 def test_the_route_ends_at_a_goal_where_psi_is_steep(monkeypatch):
     """Five-trailer pair 429 of the benchmark: its last piece's KR end, mapped back, is checked.
 
-    Without that check (tolerance raised to infinity) the route's last motion piece meets
-    φ(goal) to 1e-12 relative yet ends micrometres from the goal, and the planner refuses
-    its own plan; with it, the span is halved until the end is exact.
+    Without that check and the correcting span (tolerances raised to infinity) the
+    route's last motion piece meets φ(goal) to 1e-12 relative yet ends micrometres from
+    the goal, and the planner refuses its own plan; with them, the end is exact.
     """
     start, goal = _benchmark_pair(5, 85)
+    monkeypatch.setattr(planner_module, '_PIECE_END_TOLERANCE', math.inf)
     monkeypatch.setattr(planner_module, '_ROUTE_END_TOLERANCE', math.inf)
     with pytest.raises(PlanningError, match='planned end configuration misses the goal by'):
         plan(start, goal, mode='minimal', duration=1.0, max_charts=2, time_limit=60.0)
@@ -241,3 +242,19 @@ def test_the_route_ends_at_a_goal_where_psi_is_steep(monkeypatch):
         np.array(result.duration)), goal) <= 1e-9
     trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
     assert configuration_error(trajectory.final, goal) <= 1e-7
+
+
+def test_a_motion_piece_whose_path_overflows_is_unreachable_not_a_bad_input(monkeypatch):
+    """ψ overflowing inside a piece's checks is that piece's failure (five-trailer pair 399)."""
+    a = _configuration(0.1, [0.2, -0.1])
+    b = drive_forward(a, 0.5, MeanHeading())
+    piece = planner_module._motion_piece(a, b, 0.5, False, MeanHeading(), 1.0, True)
+    assert configuration_error(piece.chart.psi(piece.trajectory.end), b) <= 1e-9
+
+    def overflow(*args, **kwargs):
+        raise ConfigurationError('KR coordinates too large: psi overflows to a non-finite configuration')
+
+    monkeypatch.setattr(planner_module, '_check_margin', overflow)
+    with pytest.raises(UnreachableError, match='leaves the chart numerically: KR coordinates '
+                       'too large'):
+        planner_module._motion_piece(a, b, 0.5, False, MeanHeading(), 1.0, True)

@@ -153,7 +153,7 @@ def test_reanchoring_accepts_the_fallback_tolerance_where_rounding_needs_it():
 
 
 def test_reanchoring_tries_plain_gauss_newton_steps_where_the_damped_ones_stall(monkeypatch):
-    """The order of the attempts: damped, plain-then-damped, then the fallback tolerance."""
+    """The order of the attempts: damped (1e-12, fallback), then plain-then-damped."""
     from trailer_planner_ros.core import PlanningError
     from trailer_planner_ros.core import segment as segment_module
     from trailer_planner_ros.core.solver import TOLERANCE, endpoint_residual
@@ -170,7 +170,8 @@ def test_reanchoring_tries_plain_gauss_newton_steps_where_the_damped_ones_stall(
 
     monkeypatch.setattr(segment_module, 'project_to_endpoint', damped_steps_stall)
     moved = segment.reanchored(result.start + 1e-7)
-    assert attempts == [(TOLERANCE, 0), (TOLERANCE, segment_module.REANCHOR_UNDAMPED_STEPS)]
+    assert attempts == [(TOLERANCE, 0), (segment_module.REANCHOR_FALLBACK_TOLERANCE, 0),
+                        (TOLERANCE, segment_module.REANCHOR_UNDAMPED_STEPS)]
     residual = endpoint_residual(segment.chart.pattern.singular, moved.trajectory.start,
                                  segment.trajectory.end, moved.trajectory.controls)
     assert residual <= TOLERANCE

@@ -136,7 +136,7 @@ _MOTION_END_TOLERANCE = 1e-14
 #: Relative end-point residual a motion piece is held to where 1e-12 is below the
 #: rounding of its quadratures (stalls between 1.7e-12 and 1.7e-11 in five-trailer
 #: routes of the 500-pair benchmark): such a piece is kept only where its end, mapped
-#: back by ψ, lies within _ROUTE_END_TOLERANCE of the span's end configuration.
+#: back by ψ, lies within _PIECE_END_TOLERANCE of the span's end configuration.
 _MOTION_FALLBACK_TOLERANCE = 1e-10
 #: Times a failing forward span of the straightening route may be halved, in depth: the
 #: car's first swing under the steering law (its hitch angle can change by 1.4 rad in
@@ -155,10 +155,14 @@ _TRACK_STEP = 2.0
 _TRACK_TOLERANCE = 1e-2
 _JOIN_DISTANCE = 4.0
 #: Largest distance (m, rad, unit model) of the straightening route's last piece's end
-#: from the goal before a correcting segment is added (:func:`_plan_route` Step 4): a
-#: tenth of the plan's own :data:`GOAL_TOLERANCE`, which the scaling to the hitch
-#: length must still meet.
+#: from the goal before a correcting segment is tried (:func:`_plan_route` Step 4): a
+#: tenth of the plan's own :data:`GOAL_TOLERANCE`.
 _ROUTE_END_TOLERANCE = 0.1 * GOAL_TOLERANCE
+#: Largest distance (m, rad, unit model) of a motion piece's end, mapped back by ψ, from
+#: its end configuration where that is checked (the piece that ends at the goal, and
+#: pieces projected to _MOTION_FALLBACK_TOLERANCE): half of GOAL_TOLERANCE, so that a
+#: plan whose last piece meets it passes the plan's own end check.
+_PIECE_END_TOLERANCE = 0.5 * GOAL_TOLERANCE
 
 
 class _Piece:
@@ -643,10 +647,11 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     reason says so). Step 4: the end. The last piece ends at φ(zb) to a relative 1e-12
     of the largest KR coordinate of its path, which near a chart boundary can be 3e4
     while ψ is steep at zb: two five-trailer plans of the 500-pair benchmark ended
-    4.5e-9 and 3e-6 from the goal. Where it misses by more than
-    :data:`_ROUTE_END_TOLERANCE`, one more span from where it ends to zb (a chain's
-    span; a short one, in the chart that suits its two ends best). The plan ends
-    exactly at zb.
+    4.5e-9 and 3e-6 from the goal. So that piece is refused (and its span halved) where
+    its end, mapped back, misses zb by more than :data:`_PIECE_END_TOLERANCE`
+    (:func:`_motion_piece`); where it still misses by more than
+    :data:`_ROUTE_END_TOLERANCE`, one more short span from where it ends to zb is tried
+    (:func:`_correcting_span`). The plan ends exactly at zb.
     """
     ahead_a = forward_way_points(za, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
     ahead_b = forward_way_points(zb, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
@@ -695,31 +700,58 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                                    f'{ahead_a.distance:g} from the start, {travel:g} in the '
                                    f'middle, {ahead_b.distance:g} from the goal): '
                                    f'{exc}') from None
-    # Step 4: a correcting span where the last piece's end misses zb.
+    # Step 4: a correcting span where the last piece's end misses zb (kept without it
+    # where the correction fails but the miss is within _PIECE_END_TOLERANCE).
     last = pieces[-1]
-    end = last.chart.psi(last.trajectory.end)
-    miss = configuration_error(end, zb)
+    miss = _end_miss(last.chart, last.trajectory, zb)
+    if not math.isfinite(miss):
+        raise UnreachableError('the straightening route\'s last piece ends where psi '
+                               'overflows')
     if miss > _ROUTE_END_TOLERANCE:
-        # In the last piece's chart first (its closed loop passed the gain check there;
-        # the short path stays near zb's KR coordinates), else a chain's span.
-        try:
-            pieces += _plan_in_chart(last.chart, end, zb, 'minimal', hitch_length, deadline,
-                                     allow_fold)
-        except UnreachableError as first:
-            failures.append(str(first))
-            try:
-                pieces += _plan_span(end, zb, 'minimal', hitch_length, deadline, allow_fold,
-                                     [_ROUTE_MIDDLE_BUDGET], failures)
-            except UnreachableError as exc:
-                raise UnreachableError(f'the straightening route ends {miss:.3g} from the '
-                                       f'goal and the span that would correct it failed: '
-                                       f'{exc}') from None
-        pieces[-1].reason = (f'straightening route: correction of the last piece\'s end, '
-                             f'{miss:.3g} from the goal')
+        correction = _correcting_span(last.chart, last.chart.psi(last.trajectory.end), zb,
+                                      hitch_length, deadline, allow_fold, failures)
+        if correction is not None:
+            for piece in correction:
+                piece.reason = (f'straightening route: correction of the last piece\'s '
+                                f'end, {miss:.3g} from the goal')
+            pieces += correction
+        elif miss > _PIECE_END_TOLERANCE:
+            raise UnreachableError(f'the straightening route ends {miss:.3g} from the goal '
+                                   f'and the span that would correct it failed: '
+                                   f'{_short(failures[-1])}')
     return pieces, (f'straightening route of {len(spans)} spans in minimal mode (forward '
                     f'{ahead_a.distance:g} hitch lengths from the start, {travel:g} in the '
                     f'middle, {ahead_b.distance:g} to the goal), {len(pieces)} segments, '
                     f'because the chain failed: {_short(why)}')
+
+
+def _end_miss(chart: Chart, trajectory: KRTrajectory, target: np.ndarray) -> float:
+    """Return the distance of ψ(x(1)) from ``target`` (inf where ψ overflows there)."""
+    try:
+        return configuration_error(chart.psi(trajectory.end), target)
+    except (ChartDomainError, ConfigurationError):
+        return math.inf
+
+
+def _correcting_span(chart: Chart, end: np.ndarray, zb: np.ndarray, hitch_length: float,
+                     deadline: float, allow_fold: bool, failures: list[str]
+                     ) -> list[_Piece] | None:
+    """Plan from ``end`` to the nearby zb (Step 4 of :func:`_plan_route`), or None.
+
+    In ``chart`` (the last piece's: its closed loop passed the gain check there, and the
+    short path stays near zb's KR coordinates) first, else as a chain's span. Failures
+    are appended to ``failures``.
+    """
+    try:
+        return _plan_in_chart(chart, end, zb, 'minimal', hitch_length, deadline, allow_fold)
+    except UnreachableError as exc:
+        failures.append(str(exc))
+    try:
+        return _plan_span(end, zb, 'minimal', hitch_length, deadline, allow_fold,
+                          [_ROUTE_MIDDLE_BUDGET], failures)
+    except UnreachableError as exc:
+        failures.append(str(exc))
+    return None
 
 
 def _route_reason(law: SteeringLaw, reverse: bool) -> str:
@@ -904,16 +936,22 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
     if verify:
         # The end in configurations: ψ can be steep at zb (see _plan_route Step 4); a
         # shorter piece (the span halved) has smaller KR coefficients and less rounding.
-        miss = configuration_error(chart.psi(trajectory.end), zb)
-        if miss > _ROUTE_END_TOLERANCE:
+        miss = _end_miss(chart, trajectory, zb)
+        if miss > _PIECE_END_TOLERANCE:
             what = 'that ends at the goal' if exact_end else 'projected to 1e-10'
+            # (inf: ψ overflows at the piece's KR end)
             raise UnreachableError(f'the motion piece {what} misses its end configuration '
                                    f'by {miss:.3g} (rounding of its KR end point mapped back)')
     floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(chart.margins(np.stack([za, zb])))))
-    if not allow_fold:
-        _check_no_fold(chart, trajectory, za)
-    margin = _check_margin(chart, trajectory, floor, _MOTION_SAMPLES)
-    gain = _check_gain(chart, trajectory, _MOTION_SAMPLES)
+    try:
+        if not allow_fold:
+            _check_no_fold(chart, trajectory, za)
+        margin = _check_margin(chart, trajectory, floor, _MOTION_SAMPLES)
+        gain = _check_gain(chart, trajectory, _MOTION_SAMPLES)
+    except (ChartDomainError, ConfigurationError, np.linalg.LinAlgError) as exc:
+        # The exact path overflows between its ends (ψ or the feedback non-finite).
+        raise UnreachableError(f'the motion piece\'s path in chart {chart.pattern} leaves '
+                               f'the chart numerically: {exc}') from None
     return _Piece(chart, trajectory, '', 'motion', gain, margin)
 
 

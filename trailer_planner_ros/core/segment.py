@@ -432,13 +432,15 @@ class Segment:
         if np.array_equal(p, self.trajectory.start):
             return self
         flags = self.chart.pattern.singular
-        # Step 1: damped minimum-norm steps to 1e-12. Step 2, where the damping stalls
-        # along nearly singular directions of the end-point map: plain steps first, then
-        # damped ones. Step 3: the same two to the fallback tolerance, for an end-point
-        # map whose rounding sits just above 1e-12 (2.6e-12 on one minimal plan of the
-        # comparison).
-        attempts = ((TOLERANCE, 0), (TOLERANCE, REANCHOR_UNDAMPED_STEPS),
-                    (REANCHOR_FALLBACK_TOLERANCE, 0),
+        # Step 1: damped minimum-norm steps to 1e-12, then to the fallback tolerance (an
+        # end-point map whose rounding sits just above 1e-12: 2.6e-12 on one minimal
+        # plan of the comparison). Step 2, where the damping stalls along nearly
+        # singular directions of the end-point map: plain steps first, then damped ones,
+        # to the same two tolerances. Plain steps are last because they can land on
+        # another exact solution far from the planned controls (tried second, they sent
+        # one four-trailer route plan's closed loop 0.16 off its goal).
+        attempts = ((TOLERANCE, 0), (REANCHOR_FALLBACK_TOLERANCE, 0),
+                    (TOLERANCE, REANCHOR_UNDAMPED_STEPS),
                     (REANCHOR_FALLBACK_TOLERANCE, REANCHOR_UNDAMPED_STEPS))
         for k, (tolerance, undamped) in enumerate(attempts):
             try:
