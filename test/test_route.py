@@ -252,7 +252,8 @@ def test_a_motion_piece_whose_path_overflows_is_unreachable_not_a_bad_input(monk
     assert configuration_error(piece.chart.psi(piece.trajectory.end), b) <= 1e-9
 
     def overflow(*args, **kwargs):
-        raise ConfigurationError('KR coordinates too large: psi overflows to a non-finite configuration')
+        raise ConfigurationError('KR coordinates too large: psi overflows to a non-finite '
+                                 'configuration')
 
     monkeypatch.setattr(planner_module, '_check_margin', overflow)
     with pytest.raises(UnreachableError, match='leaves the chart numerically: KR coordinates '
