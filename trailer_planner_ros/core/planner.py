@@ -134,7 +134,7 @@ _MOTION_SAMPLES = 65
 #: Relative end-point residual first tried for the piece that ends at the goal.
 _MOTION_END_TOLERANCE = 1e-14
 #: Relative end-point residual a motion piece is held to where 1e-12 is below the
-#: rounding of its quadratures (stalls between 1.7e-12 and 1.7e-11 in five-trailer
+#: rounding of its quadratures (stalls between 1.7e-12 and 8.2e-11 in five-trailer
 #: routes of the 500-pair benchmark): such a piece is kept only where its end, mapped
 #: back by ψ, lies within _PIECE_END_TOLERANCE of the span's end configuration.
 _MOTION_FALLBACK_TOLERANCE = 1e-10
@@ -938,8 +938,9 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
         # shorter piece (the span halved) has smaller KR coefficients and less rounding.
         miss = _end_miss(chart, trajectory, zb)
         if miss > _PIECE_END_TOLERANCE:
-            what = 'that ends at the goal' if exact_end else 'projected to 1e-10'
-            # (inf: ψ overflows at the piece's KR end)
+            # (miss is inf where ψ overflows at the piece's KR end)
+            what = ('that ends at the goal' if exact_end
+                    else f'projected to {_MOTION_FALLBACK_TOLERANCE:g}')
             raise UnreachableError(f'the motion piece {what} misses its end configuration '
                                    f'by {miss:.3g} (rounding of its KR end point mapped back)')
     floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(chart.margins(np.stack([za, zb])))))

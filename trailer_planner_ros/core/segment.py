@@ -37,8 +37,8 @@ REANCHOR_ITERATIONS = 40
 #: route (u1 and u2 of degree 16) stalled between 1.2e-10 and 9.5e-10 in four closed-loop
 #: executions of four-trailer plans (one-off trials).
 REANCHOR_FALLBACK_TOLERANCE = 1e-9
-#: Plain Gauss–Newton steps of :meth:`Segment.reanchored`'s second attempt (the damped
-#: correction failed): as for the route's motion pieces (:func:`.solver.project_to_endpoint`
+#: Plain Gauss–Newton steps of :meth:`Segment.reanchored`'s last two attempts (after both
+#: damped ones failed): as for the route's motion pieces (:func:`.solver.project_to_endpoint`
 #: ``undamped_steps``). A five-trailer route plan's closed-loop execution stalled at a
 #: relative residual of 2e-8 with the damped steps alone.
 REANCHOR_UNDAMPED_STEPS = 12
