@@ -644,9 +644,9 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     Step 3: each piece of a motion by :func:`_plan_forward_span` (the goal's motions run
     backwards), the joining span like a chain's span, all in minimal mode whatever
     ``mode`` (``mode`` is unused: a route plan is not a least-effort plan, and its
-    reason says so). Step 4: the end. The last piece ends at φ(zb) to a relative 1e-12
-    of the largest KR coordinate of its path, which near a chart boundary can be 3e4
-    while ψ is steep at zb: two five-trailer plans of the 500-pair benchmark ended
+    reason says so). Step 4: the end. The last piece ends at φ(zb) to 1e-12 relative to
+    the largest KR coordinate of its two ends, which near a chart boundary can be large,
+    while ψ can be steep at zb: two five-trailer plans of the 500-pair benchmark ended
     4.5e-9 and 3e-6 from the goal. So that piece is refused (and its span halved) where
     its end, mapped back, misses zb by more than :data:`_PIECE_END_TOLERANCE`
     (:func:`_motion_piece`); where it still misses by more than
@@ -935,7 +935,8 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
                                f'{exc}') from None
     if verify:
         # The end in configurations: ψ can be steep at zb (see _plan_route Step 4); a
-        # shorter piece (the span halved) has smaller KR coefficients and less rounding.
+        # shorter piece (the span halved) ends elsewhere in KR coordinates and may
+        # round less (it did on the two benchmark pairs).
         miss = _end_miss(chart, trajectory, zb)
         if miss > _PIECE_END_TOLERANCE:
             # (miss is inf where ψ overflows at the piece's KR end)
