@@ -936,7 +936,7 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
     if verify:
         # The end in configurations: ψ can be steep at zb (see _plan_route Step 4); a
         # shorter piece (the span halved) ends elsewhere in KR coordinates and may
-        # round less (it did on the two benchmark pairs).
+        # round less (it did on five-trailer pair 429 of the benchmark).
         miss = _end_miss(chart, trajectory, zb)
         if miss > _PIECE_END_TOLERANCE:
             # (miss is inf where ψ overflows at the piece's KR end)
