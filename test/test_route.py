@@ -259,30 +259,3 @@ def test_a_motion_piece_whose_path_overflows_is_unreachable_not_a_bad_input(monk
     with pytest.raises(UnreachableError, match='leaves the chart numerically: KR coordinates '
                        'too large'):
         planner_module._motion_piece(a, b, 0.5, False, MeanHeading(), 1.0, True)
-
-
-def test_a_motion_piece_refused_for_its_gain_is_tried_in_the_next_charts(monkeypatch):
-    """Another chart that holds the piece gets its turn; after _MOTION_CHARTS the refusal."""
-    a = _configuration(0.1, [0.2, -0.1])
-    b = drive_forward(a, 0.5, MeanHeading())
-    best = planner_module.select_chart(a, b)
-    real = planner_module.closed_loop_gain
-    seen = []
-
-    def first_chart_amplifies(items, samples):
-        seen.append(items[0][0].pattern)
-        return 1e9 if len(seen) == 1 else real(items, samples)
-
-    monkeypatch.setattr(planner_module, 'closed_loop_gain', first_chart_amplifies)
-    piece = planner_module._motion_piece(a, b, 0.5, False, MeanHeading(), 1.0, True)
-    assert seen[0] == best.pattern and piece.chart.pattern == seen[1] != best.pattern
-    assert piece.gain <= planner_module.MAX_CLOSED_LOOP_GAIN
-    assert configuration_error(piece.chart.psi(piece.trajectory.end), b) <= 1e-9
-
-    seen.clear()
-    monkeypatch.setattr(planner_module, 'closed_loop_gain',
-                        lambda items, samples: seen.append(items[0][0].pattern) or 1e9)
-    with pytest.raises(UnreachableError, match=f'in chart {best.pattern} amplifies a '
-                       'perturbation by 1e[+]09'):
-        planner_module._motion_piece(a, b, 0.5, False, MeanHeading(), 1.0, True)
-    assert len(set(seen)) == len(seen) == planner_module._MOTION_CHARTS

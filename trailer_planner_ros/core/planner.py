@@ -133,9 +133,6 @@ _MOTION_UNDAMPED_STEPS = 12
 _MOTION_SAMPLES = 65
 #: Relative end-point residual first tried for the piece that ends at the goal.
 _MOTION_END_TOLERANCE = 1e-14
-#: Charts a motion piece refused for its closed-loop gain is tried in (the best one
-#: first, then the next best that hold it; :func:`_motion_piece`).
-_MOTION_CHARTS = 3
 #: Relative end-point residual a motion piece is held to where 1e-12 is below the
 #: rounding of its quadratures (stalls between 1.7e-12 and 8.2e-11 in five-trailer
 #: routes of the 500-pair benchmark): such a piece is kept only where its end, mapped
@@ -209,8 +206,8 @@ def configuration_error(a: np.ndarray, b: np.ndarray) -> float:
 
 
 # -- step 2: chart selection -----------------------------------------------------------------
-def select_chart(za: np.ndarray, zb: np.ndarray, through: np.ndarray | None = None,
-                 exclude: frozenset = frozenset()) -> Chart | None:
+def select_chart(za: np.ndarray, zb: np.ndarray, through: np.ndarray | None = None
+                 ) -> Chart | None:
     """Return a chart based at ``za`` that also contains ``zb``, or None.
 
     The branch of θ0 and then the kind of every joint are chosen in turn; joint i's
@@ -222,8 +219,7 @@ def select_chart(za: np.ndarray, zb: np.ndarray, through: np.ndarray | None = No
     (at most :data:`_SELECT_EVALUATIONS` truncated charts). Where the best option at
     every joint leads through, the chart is the greedy choice. Unit-model
     configurations, shape (n + 3,); ``through``, shape (m, n + 3), optional: more
-    configurations the chart must contain (the margins scored are those of all);
-    ``exclude``: patterns not to return (the search goes on past them).
+    configurations the chart must contain (the margins scored are those of all).
     """
     n = za.size - 3
     evaluations = [0]
@@ -250,7 +246,7 @@ def select_chart(za: np.ndarray, zb: np.ndarray, through: np.ndarray | None = No
     def extend(branch: str, flags: tuple[bool, ...]) -> tuple[bool, ...] | None:
         # Step 2: depth first over the joints' kinds.
         if len(flags) == n:
-            return None if Pattern(branch, flags) in exclude else flags
+            return flags
         for option in ranked(branch, flags):
             found = extend(branch, option)
             if found is not None:
@@ -872,12 +868,11 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
     their Chebyshev interpolants of degree :data:`_MOTION_DEGREE` (u1 and u2, so the
     quadratures stay polynomial), which end near the span's end. Step 3: the minimum-norm
     Gauss–Newton correction onto the exact end point (:func:`.solver.project_to_endpoint`,
-    relative residual ≤ 1e-12). Step 4: the checks of any segment (fold, margin, gain);
-    a piece refused for its gain is tried again in the next best chart, in at most
-    :data:`_MOTION_CHARTS` charts. With ``exact_end`` (the piece that ends at the plan's
-    goal) Step 3 first tries :data:`_MOTION_END_TOLERANCE`: near a start or goal the top
-    KR coordinates can reach hundreds, and 1e-12 of them mapped back by ψ missed the goal
-    by 3e-9 and 5e-9 in two five-trailer plans (the plan's own end check needs 1e-9).
+    relative residual ≤ 1e-12). Step 4: the checks of any segment (fold, margin, gain).
+    With ``exact_end`` (the piece that ends at the plan's goal) Step 3 first tries
+    :data:`_MOTION_END_TOLERANCE`: near a start or goal the top KR coordinates can reach
+    hundreds, and 1e-12 of them mapped back by ψ missed the goal by 3e-9 and 5e-9 in two
+    five-trailer plans (the plan's own end check needs 1e-9).
     """
     za, zb = (b, a) if reverse else (a, b)
     nodes = 0.5 - 0.5 * np.cos(np.pi * (np.arange(_MOTION_NODES) + 0.5) / _MOTION_NODES)
@@ -885,56 +880,19 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
         zeta = forward_motion(a, distance, nodes, reverse, law)
     except ConfigurationError as exc:
         raise UnreachableError(f'the motion could not be sampled: {exc}') from None
-    # A piece refused for its closed-loop gain is tried in the next best charts that hold
-    # it (the gain depends on the chart: three five-trailer routes of the 500-pair
-    # benchmark failed on such pieces).
-    excluded: frozenset = frozenset()
-    refusal: _GainTooHigh | None = None
-    for _ in range(_MOTION_CHARTS):
-        try:
-            chart, levels = _motion_chart(za, zb, zeta, excluded)
-        except UnreachableError:
-            if refusal is None:
-                raise
-            raise refusal from None
-        try:
-            return _motion_piece_in(chart, levels, za, zb, zeta, nodes, distance, reverse,
-                                    law, allow_fold, exact_end)
-        except _GainTooHigh as exc:
-            refusal = refusal or exc  # the best chart's reason is the one reported
-            excluded = excluded | {chart.pattern}
-    assert refusal is not None
-    raise refusal
-
-
-class _GainTooHigh(UnreachableError):
-    """A motion piece refused for its closed-loop gain (another chart may do)."""
-
-
-def _motion_chart(za: np.ndarray, zb: np.ndarray, zeta: np.ndarray, excluded: frozenset
-                  ) -> tuple[Chart, tuple | None]:
-    """Return the chart of a motion piece (not in ``excluded``) and its feedback, if known.
-
-    The chart of the span's ends; where the motion between them leaves it, the chart that
-    contains the motion's nodes ``zeta`` too (none: UnreachableError, the span is split).
-    """
-    chart = select_chart(za, zb, exclude=excluded)
+    # The chart of the span's ends; where the motion between them leaves it, the chart
+    # that contains the motion's nodes too (none: the span is split).
+    chart = select_chart(za, zb)
     if chart is None:
         raise UnreachableError('no single chart contains both ends of a span of the motion')
     try:
-        return chart, chart.feedback(zeta)
+        levels = chart.feedback(zeta)
     except ChartDomainError:
-        chart = select_chart(za, zb, through=zeta, exclude=excluded)
+        levels = None
+        chart = select_chart(za, zb, through=zeta)
         if chart is None:
             raise UnreachableError('no single chart contains both ends of a span of the '
                                    'motion and the motion between them') from None
-        return chart, None
-
-
-def _motion_piece_in(chart: Chart, levels: tuple | None, za: np.ndarray, zb: np.ndarray,
-                     zeta: np.ndarray, nodes: np.ndarray, distance: float, reverse: bool,
-                     law: SteeringLaw, allow_fold: bool, exact_end: bool) -> _Piece:
-    """Run Steps 2–4 of :func:`_motion_piece` in ``chart`` (``levels``: its feedback at zeta)."""
     flags = chart.pattern.singular
     try:
         nu, eta, mu = chart.feedback(zeta) if levels is None else levels
@@ -991,13 +949,11 @@ def _motion_piece_in(chart: Chart, levels: tuple | None, za: np.ndarray, zb: np.
         if not allow_fold:
             _check_no_fold(chart, trajectory, za)
         margin = _check_margin(chart, trajectory, floor, _MOTION_SAMPLES)
-        gain = closed_loop_gain([(chart, trajectory)], _MOTION_SAMPLES)
+        gain = _check_gain(chart, trajectory, _MOTION_SAMPLES)
     except (ChartDomainError, ConfigurationError, np.linalg.LinAlgError) as exc:
         # The exact path overflows between its ends (ψ or the feedback non-finite).
         raise UnreachableError(f'the motion piece\'s path in chart {chart.pattern} leaves '
                                f'the chart numerically: {exc}') from None
-    if not gain <= MAX_CLOSED_LOOP_GAIN:
-        raise _GainTooHigh(_gain_reason(gain, f'in chart {chart.pattern}'))
     return _Piece(chart, trajectory, '', 'motion', gain, margin)
 
 
