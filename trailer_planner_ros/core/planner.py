@@ -702,14 +702,13 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                                    f'{exc}') from None
     # Step 4: a correcting span where the last piece's end misses zb (kept without it
     # where the correction fails but the miss is within _PIECE_END_TOLERANCE).
+    # (ψ at the last piece's end is finite: its margin check evaluated it at s = 1.)
     last = pieces[-1]
-    miss = _end_miss(last.chart, last.trajectory, zb)
-    if not math.isfinite(miss):
-        raise UnreachableError('the straightening route\'s last piece ends where psi '
-                               'overflows')
+    end = last.chart.psi(last.trajectory.end)
+    miss = configuration_error(end, zb)
     if miss > _ROUTE_END_TOLERANCE:
-        correction = _correcting_span(last.chart, last.chart.psi(last.trajectory.end), zb,
-                                      hitch_length, deadline, allow_fold, failures)
+        correction = _correcting_span(last.chart, end, zb, hitch_length, deadline,
+                                      allow_fold, failures)
         if correction is not None:
             for piece in correction:
                 piece.reason = (f'straightening route: correction of the last piece\'s '
