@@ -10,8 +10,11 @@ from geometry_msgs.msg import TwistStamped
 from hypothesis import given, settings, strategies as st
 import jsonschema
 import numpy as np
+from nav_msgs.msg import Path
 import pytest
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from fakes import FakeCrossing, FakeSegment, OpenLoopPlan, wiggle
 from trailer_planner_ros import conversions as cv, schemas
@@ -125,23 +128,18 @@ def test_path_and_trajectory(fake_plan):
     assert np.allclose(point.velocities, expected)
 
 
-def test_builders_share_samples_and_can_be_interrupted(fake_plan):
-    samples = cv.plan_samples(fake_plan, 1e6)
-    path = cv.path_from_plan(fake_plan, 0, 'map', samples=samples)
-    trajectory = cv.trajectory_from_plan(fake_plan, 0, 'map', samples=samples)
-    assert len(path.poses) == len(trajectory.points) == len(samples.t) > cv.INTERRUPT_CHUNK
+def test_builders_share_samples_and_the_serialized_ones_match(fake_plan):
+    samples = cv.plan_samples(fake_plan, 1e3)
+    path = cv.path_from_plan(fake_plan, 10**9, 'map', samples=samples)
+    trajectory = cv.trajectory_from_plan(fake_plan, 10**9, 'map', samples=samples)
+    assert len(path.poses) == len(trajectory.points) == len(samples.t) == cv.MAX_SAMPLES
     assert path.poses[7].pose.position.y == pytest.approx(samples.configuration[7][1])
-    asked = []
-
-    def after_first_chunk() -> bool:
-        asked.append(True)
-        return len(asked) > 1
-
-    assert cv.path_from_plan(fake_plan, 0, 'map', samples=samples,
-                             interrupt=after_first_chunk) is None
-    assert len(asked) == 2
-    assert cv.trajectory_from_plan(fake_plan, 0, 'map', samples=samples,
-                                   interrupt=lambda: True) is None
+    # the bytes the node publishes are the same messages
+    assert deserialize_message(cv.path_bytes_from_plan(fake_plan, 10**9, 'map', samples),
+                               Path) == path
+    assert deserialize_message(cv.trajectory_bytes_from_plan(fake_plan, 10**9, 'map',
+                                                             samples),
+                               JointTrajectory) == trajectory
 
 
 @pytest.mark.parametrize('count', [5, cv.MARKER_PATH_POINTS, cv.MARKER_PATH_POINTS + 1, 4001])

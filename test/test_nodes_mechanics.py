@@ -123,7 +123,7 @@ def test_the_executing_plan_gets_its_messages_when_plans_queue_up(harness, fake_
     node._submit(lambda: release.wait(10))  # hold the planning thread
     goals = [np.array([0.5, 0.0, 0.0, 0.0, 0.0]), np.array([0.7, 0.1, 0.0, 0.1, 0.2])]
     for goal in goals:
-        node._submit(lambda g=goal: node._plan_and_execute(g, 'test'), planning=True)
+        node._submit(lambda g=goal: node._plan_and_execute(g, 'test'))
     release.set()
     assert wait_until(lambda: len(fake_planner) == 2 and node._execution is not None
                       and node._execution.plan is fake_planner[1], 10)
@@ -135,26 +135,28 @@ def test_the_executing_plan_gets_its_messages_when_plans_queue_up(harness, fake_
                                                                   abs=1e-9)
 
 
-def test_messages_of_a_plan_are_deferred_not_lost_behind_a_planning_job(harness,
-                                                                        fake_planner):
-    """Build a plan's messages after a queued planning job that installs nothing.
+def test_a_plans_messages_do_not_wait_for_the_planning_thread(harness, fake_planner):
+    """Publish a plan's messages while the planning thread is busy with the next job.
 
-    Such a job (a refusal) interrupts building the current plan's messages; they must
-    be built once it is done, not dropped.
+    They are built on the node's messages thread: a planning job queued right after a
+    plan neither waits for them nor holds them back.
     """
     from nav_msgs.msg import Path
     paths = harness.record(Path, f'{harness.namespace}/planned_path', cv_qos())
     node, sim = start(harness)
     release = threading.Event()
-    node._submit(lambda: release.wait(10))
 
-    def plan_then_queue_a_refusal() -> None:
-        node._plan_and_execute(np.array(GOAL), 'test')  # queues the messages job
-        node._submit(lambda: None, planning=True)  # queued behind the messages job
+    def plan_then_hold_the_planning_thread() -> None:
+        node._plan_and_execute(np.array(GOAL), 'test')  # asks for the messages
+        release.wait(10)  # the next job, still running
 
-    node._submit(plan_then_queue_a_refusal, planning=True)
-    release.set()
-    assert wait_until(lambda: paths, 10), 'the plan never got its planned_path'
+    node._submit(plan_then_hold_the_planning_thread)
+    try:
+        assert wait_until(lambda: paths, 10), 'the plan got no planned_path while ' \
+            'the planning thread was busy'
+        assert not release.is_set()
+    finally:
+        release.set()
     end = fake_planner[-1].configuration(fake_planner[-1].duration)
     last = paths[-1].poses[-1].pose.position
     assert (last.x, last.y) == pytest.approx(tuple(end[:2]), abs=1e-9)

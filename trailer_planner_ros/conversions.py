@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any, Callable, Iterable, Optional
+from typing import Any, Iterable, Optional
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -27,17 +27,18 @@ from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from . import schemas
+from . import cdr, schemas
 from .core import ConfigurationError, velocity
 
 __all__ = [
     'configuration_names', 'configuration_from_joint_state', 'offsets_from_joint_state',
     'joint_state_from_configuration', 'twist_from_commands', 'commands_from_twist',
     'time_to_ns', 'ns_to_time', 'path_from_plan', 'trajectory_from_plan', 'plan_samples',
+    'path_bytes_from_plan', 'trajectory_bytes_from_plan',
     'body_positions',
     'markers_for', 'plan_path_xy', 'diagnostic_array', 'plan_summary', 'plan_response_json',
     'error_json', 'cancel_json', 'reset_json', 'BASE_FRAME', 'MAX_SAMPLES', 'VISUAL_RATE',
-    'INTERRUPT_CHUNK', 'MARKER_PATH_POINTS',
+    'MARKER_PATH_POINTS',
 ]
 
 #: Frame of the car, used in cmd_vel headers.
@@ -202,13 +203,26 @@ def plan_samples(plan: Any, rate_hz: float, max_samples: int = MAX_SAMPLES) -> A
 VISUAL_RATE = 20.0
 #: Most points of the path marker.
 MARKER_PATH_POINTS = 1000
-#: Poses or points built between two calls of a builder's ``interrupt``.
-INTERRUPT_CHUNK = 100
+
+
+def _path_arrays(samples: Any, stamp_ns: int) -> tuple:
+    """Return the pose stamps (ns), positions (m) and yaws (rad) of a plan's samples."""
+    zeta = np.asarray(samples.configuration, dtype=float)
+    stamps = stamp_ns + np.round(np.asarray(samples.t, dtype=float) * 1e9).astype(np.int64)
+    return stamps, zeta[:, :2], zeta[:, 2]
+
+
+def _trajectory_arrays(plan: Any, samples: Any) -> tuple:
+    """Return time_from_start (ns), positions and velocities of a plan's samples."""
+    zeta = np.asarray(samples.configuration, dtype=float)
+    rates = velocity(zeta, np.asarray(samples.v1, dtype=float),
+                     np.asarray(samples.v2, dtype=float), float(plan.hitch_length))
+    offsets = np.round(np.asarray(samples.t, dtype=float) * 1e9).astype(np.int64)
+    return offsets, zeta, rates
 
 
 def path_from_plan(plan: Any, stamp_ns: int, frame_id: str, rate_hz: float = VISUAL_RATE,
-                   samples: Any = None,
-                   interrupt: Optional[Callable[[], bool]] = None) -> Optional[Path]:
+                   samples: Any = None) -> Path:
     """Build the nav_msgs/Path of the last trailer's axle midpoint along a plan.
 
     Parameters
@@ -224,24 +238,20 @@ def path_from_plan(plan: Any, stamp_ns: int, frame_id: str, rate_hz: float = VIS
     samples : PlanSamples, optional
         ``plan_samples(plan, rate_hz)`` when already computed (shared with
         :func:`trajectory_from_plan`).
-    interrupt : callable, optional
-        Asked every :data:`INTERRUPT_CHUNK` poses; when it returns True the path is
-        abandoned and None returned (a long plan takes tens of milliseconds to convert,
-        and a newer plan replaces it anyway).
+
+    See Also
+    --------
+    path_bytes_from_plan : the same message serialized, 20 times faster to build.
     """
     if samples is None:
         samples = plan_samples(plan, rate_hz)
     msg = Path()
     msg.header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
-    zeta = np.asarray(samples.configuration, dtype=float)
-    stamps = stamp_ns + np.round(np.asarray(samples.t, dtype=float) * 1e9).astype(np.int64)
-    half_yaw = 0.5 * zeta[:, 2]
-    rows = zip(stamps.tolist(), zeta[:, 0].tolist(), zeta[:, 1].tolist(),
-               np.sin(half_yaw).tolist(), np.cos(half_yaw).tolist())
+    stamps, xy, yaw = _path_arrays(samples, stamp_ns)
+    rows = zip(stamps.tolist(), xy[:, 0].tolist(), xy[:, 1].tolist(),
+               np.sin(0.5 * yaw).tolist(), np.cos(0.5 * yaw).tolist())
     poses = []
-    for k, (ns, x, y, qz, qw) in enumerate(rows):
-        if interrupt is not None and k % INTERRUPT_CHUNK == 0 and interrupt():
-            return None
+    for ns, x, y, qz, qw in rows:
         # Field by field: much faster than building Header, Point and Quaternion.
         pose = PoseStamped()
         header = pose.header
@@ -255,30 +265,33 @@ def path_from_plan(plan: Any, stamp_ns: int, frame_id: str, rate_hz: float = VIS
     return msg
 
 
+def path_bytes_from_plan(plan: Any, stamp_ns: int, frame_id: str, samples: Any) -> bytes:
+    """Return :func:`path_from_plan` serialized (for ``Publisher.publish``), from arrays.
+
+    A 2000-pose path takes about 1 ms here against 26 ms as message objects (see
+    :mod:`.cdr`).
+    """
+    stamps, xy, yaw = _path_arrays(samples, stamp_ns)
+    return cdr.path_bytes(max(0, int(stamp_ns)), frame_id, stamps, xy, yaw)
+
+
 def trajectory_from_plan(plan: Any, stamp_ns: int, frame_id: str,
-                         rate_hz: float = VISUAL_RATE,
-                         samples: Any = None,
-                         interrupt: Optional[Callable[[], bool]] = None
-                         ) -> Optional[JointTrajectory]:
+                         rate_hz: float = VISUAL_RATE, samples: Any = None) -> JointTrajectory:
     """Build the trajectory_msgs/JointTrajectory of a plan.
 
     Positions are the configuration, velocities its derivative from the model
-    (``velocity(zeta, v1, v2, L)``), ``time_from_start`` the plan time. ``samples``
-    and ``interrupt`` as in :func:`path_from_plan`.
+    (``velocity(zeta, v1, v2, L)``), ``time_from_start`` the plan time. ``samples`` as
+    in :func:`path_from_plan`; :func:`trajectory_bytes_from_plan` builds the same message
+    serialized.
     """
     if samples is None:
         samples = plan_samples(plan, rate_hz)
-    zeta = np.asarray(samples.configuration, dtype=float)
-    rates = velocity(zeta, np.asarray(samples.v1, dtype=float),
-                     np.asarray(samples.v2, dtype=float), float(plan.hitch_length))
+    offsets, zeta, rates = _trajectory_arrays(plan, samples)
     msg = JointTrajectory()
     msg.header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
     msg.joint_names = configuration_names(zeta.shape[1] - 3)
-    offsets = np.round(np.asarray(samples.t, dtype=float) * 1e9).astype(np.int64).tolist()
     points = []
-    for k, (ns, z, r) in enumerate(zip(offsets, zeta.tolist(), rates.tolist())):
-        if interrupt is not None and k % INTERRUPT_CHUNK == 0 and interrupt():
-            return None
+    for ns, z, r in zip(offsets.tolist(), zeta.tolist(), rates.tolist()):
         point = JointTrajectoryPoint()
         point.positions = z
         point.velocities = r
@@ -286,6 +299,15 @@ def trajectory_from_plan(plan: Any, stamp_ns: int, frame_id: str,
         points.append(point)
     msg.points = points
     return msg
+
+
+def trajectory_bytes_from_plan(plan: Any, stamp_ns: int, frame_id: str,
+                               samples: Any) -> bytes:
+    """Return :func:`trajectory_from_plan` serialized (for ``Publisher.publish``)."""
+    offsets, zeta, rates = _trajectory_arrays(plan, samples)
+    return cdr.joint_trajectory_bytes(max(0, int(stamp_ns)), frame_id,
+                                      configuration_names(zeta.shape[1] - 3), offsets,
+                                      zeta, rates)
 
 
 def body_positions(zeta: ArrayLike, hitch_length: float) -> np.ndarray:

@@ -24,8 +24,10 @@ Threads. Every callback is short, so the node runs under a single-threaded execu
 (``~/plan``, ``goal``, replanning) runs on the node's own planning thread, one job at a
 time: ``~/plan`` is an ``async`` service callback that awaits its job, so the command
 timer, the configuration subscription, ``~/cancel`` and the wall-clock watchdog keep
-running while a plan is computed. Status and markers go out right after a command, so
-that building them never delays the next one. The three callback groups still make the
+running while a plan is computed. A plan's path, trajectory and markers are built on a
+third thread, so that a planning job never waits for them (for ~/plan, once the answer
+is on its way). Status and markers go out right after a command, so that building them
+never delays the next one. The three callback groups still make the
 node safe under a multi-threaded executor. Every callback catches its exceptions: bad
 input is logged with its reason and the node keeps working.
 """
@@ -194,21 +196,24 @@ class TrailerPlannerNode(Node):
         self.create_service(Trigger, '~/plan', self._on_plan, callback_group=self._planning)
         self.create_service(Trigger, '~/cancel', self._on_cancel,
                             callback_group=self._control)
+        # The latest plan's messages: built by the messages thread once requested.
         self._visuals: Any = None
+        self._visuals_requested = False
+        self._visuals_ready = threading.Condition()
+        self._stopping = False
         self._static_markers: list = []  # the latest plan's path and goal markers
         # Planning thread: jobs run one at a time, off the executor's thread; a job
         # that answers ~/plan wakes the executor through this guard condition.
         self._workers: Optional[PlanningProcess] = (
             PlanningProcess() if bool(values['planning_process']) else None)
         self._jobs: queue.Queue = queue.Queue()
-        # Planning jobs queued and not yet started: they interrupt building the current
-        # plan's messages (visuals jobs do not count).
-        self._planning_queued = 0
-        self._queue_lock = threading.Lock()
         self._wake = self.create_guard_condition(lambda: None, callback_group=self._monitor)
         self._worker = threading.Thread(target=self._work, daemon=True,
                                         name=f'{self.get_name()}_planning')
         self._worker.start()
+        self._messages = threading.Thread(target=self._build_messages, daemon=True,
+                                          name=f'{self.get_name()}_messages')
+        self._messages.start()
         self._timer = self.create_timer(1.0 / float(values['command_rate']), self._on_tick,
                                         callback_group=self._control)
         self.create_timer(1.0 / WATCHDOG_RATE, self._on_watchdog,
@@ -374,56 +379,58 @@ class TrailerPlannerNode(Node):
             self._zero_ticks = 0
             if old is not None:
                 old.hold_event.set()
-        self._visuals = (plan, np.array(goal, dtype=float), self._now_ns())
-        # Published by the planning thread once the current job is done: building them
-        # takes milliseconds (tens for long plans), off the control path. For ~/plan the
-        # service callback queues them once it has its answer (visuals_now False), so
-        # that they do not compete with sending it.
+        with self._visuals_ready:
+            self._visuals = (plan, np.array(goal, dtype=float), self._now_ns())
+        # Built by the messages thread (milliseconds, off the control path and off the
+        # planning thread). For ~/plan the service callback asks for them once it has
+        # its answer (visuals_now False), so that they do not compete with sending it.
         if visuals_now:
-            self._submit(self._publish_visuals)
+            self._request_visuals()
         self._publish_status()
 
-    def _publish_visuals(self) -> None:
-        """Publish planned_path, planned_trajectory and markers of the latest plan."""
+    def _request_visuals(self) -> None:
+        """Let the messages thread build the latest plan's messages."""
+        with self._visuals_ready:
+            self._visuals_requested = True
+            self._visuals_ready.notify()
+
+    def _build_messages(self) -> None:
+        """Messages thread: publish the latest plan's messages whenever they are asked for.
+
+        Plans installed faster than their messages are built coalesce: only the latest
+        one's are published.
+        """
+        while True:
+            with self._visuals_ready:
+                while not (self._stopping or (self._visuals_requested
+                                              and self._visuals is not None)):
+                    self._visuals_ready.wait()
+                if self._stopping:
+                    return
+                pending, self._visuals = self._visuals, None
+                self._visuals_requested = False
+            self._publish_visuals(*pending)
+
+    def _publish_visuals(self, plan: Any, goal: np.ndarray, stamp: int) -> None:
+        """Publish planned_path, planned_trajectory and markers of a plan.
+
+        The three messages share one sampling of the plan; path and trajectory are
+        written as serialized bytes from arrays (``conversions.*_bytes_from_plan``: for
+        2000 poses 2.4 ms against 50 ms of this process's interpreter as message
+        objects).
+        """
         try:
-            pending, self._visuals = self._visuals, None
-            if pending is None:
-                return
-            plan, goal, stamp = pending
             frame = str(self._values['frame_id'])
-            # Long plans take tens of ms to convert: a planning job queued meanwhile
-            # interrupts the conversion and goes first. If it installs a new plan, that
-            # plan's messages replace these; if not (a refusal, a coalesced goal), these
-            # are built afterwards: the pending messages are put back and queued again.
-            # The three messages share one sampling of the plan.
-            superseded = self._planning_waits
-
-            def defer() -> None:
-                if self._visuals is None:
-                    self._visuals = pending
-                self._submit(self._publish_visuals)
-
-            if superseded():
-                return defer()
             samples = conversions.plan_samples(plan, conversions.VISUAL_RATE)
-            if superseded():
-                return defer()
             self._static_markers = list(conversions.markers_for(
                 None, float(self._values['hitch_length']), frame, stamp, plan, goal,
                 samples=samples).markers)
             meas = self._latest
             self._publish_markers(None if meas is None else meas.zeta)
-            path = conversions.path_from_plan(plan, stamp, frame, samples=samples,
-                                              interrupt=superseded)
-            if path is None:
-                return defer()
-            self._path_pub.publish(path)
-            trajectory = conversions.trajectory_from_plan(plan, stamp, frame,
-                                                          samples=samples,
-                                                          interrupt=superseded)
-            if trajectory is None:
-                return defer()
-            self._trajectory_pub.publish(trajectory)
+            self._path_pub.publish(conversions.path_bytes_from_plan(plan, stamp, frame,
+                                                                    samples))
+            self._trajectory_pub.publish(conversions.trajectory_bytes_from_plan(
+                plan, stamp, frame, samples))
         except Exception as exc:  # visualisation must never stop execution
             self.get_logger().error(f'publishing the plan failed: {exc!r}')
 
@@ -573,7 +580,7 @@ class TrailerPlannerNode(Node):
                          replan=True)
         ex.freeze = np.array(meas.zeta, dtype=float)
         ex.hold_event.set()
-        self._submit(self._replan, planning=True)
+        self._submit(self._replan)
 
     def _start_hold(self, ex: _Execution, reason: str, replan: bool) -> None:
         if not ex.hold:
@@ -591,7 +598,7 @@ class TrailerPlannerNode(Node):
             ex.freeze = np.array(zeta, dtype=float)
             ex.hold_event.set()
             if ex.replan_wanted:
-                self._submit(self._replan, planning=True)
+                self._submit(self._replan)
 
     def _on_configuration(self, msg: JointState) -> None:
         try:
@@ -646,12 +653,9 @@ class TrailerPlannerNode(Node):
         """Serve ``~/plan``: the plan is computed on the planning thread, awaited here."""
         try:
             done = Future()
-            self._submit(lambda: self._plan_request(response), done, planning=True)
+            self._submit(lambda: self._plan_request(response), done)
             answer = await done
-            try:
-                self._submit(self._publish_visuals)  # the plan's messages, after the answer
-            except RuntimeError:
-                pass  # the node is being destroyed: no messages to publish
+            self._request_visuals()  # the plan's messages, after the answer
             return answer
         except Exception as exc:  # never let an exception escape a callback
             self.get_logger().error(f'~/plan failed: {exc!r}')
@@ -679,23 +683,11 @@ class TrailerPlannerNode(Node):
         return response
 
     # ----------------------------------------------------------- planning thread
-    def _submit(self, job: Any, done: Optional[Future] = None, planning: bool = False
-                ) -> None:
-        """Queue ``job`` for the planning thread; ``done`` receives its result.
-
-        ``planning`` marks a job that may install a new plan: while one is queued, the
-        current plan's messages are not built (:meth:`_publish_visuals`).
-        """
+    def _submit(self, job: Any, done: Optional[Future] = None) -> None:
+        """Queue ``job`` for the planning thread; ``done`` receives its result."""
         if not self._worker.is_alive():
             raise RuntimeError('the planning thread has stopped (node destroyed?)')
-        with self._queue_lock:
-            self._planning_queued += planning
-        self._jobs.put((job, done, planning))
-
-    def _planning_waits(self) -> bool:
-        """Whether a planning job is queued behind the running job."""
-        with self._queue_lock:
-            return self._planning_queued > 0
+        self._jobs.put((job, done))
 
     def _work(self) -> None:
         """Run queued planning jobs until destroy_node queues None."""
@@ -703,9 +695,7 @@ class TrailerPlannerNode(Node):
             item = self._jobs.get()
             if item is None:
                 return
-            job, done, planning = item
-            with self._queue_lock:
-                self._planning_queued -= planning
+            job, done = item
             try:
                 result = job()
             except Exception as exc:  # jobs catch their own; this is a last resort
@@ -725,10 +715,14 @@ class TrailerPlannerNode(Node):
     def destroy_node(self) -> None:
         """Stop the planning thread (bounded wait), then destroy the node."""
         self._jobs.put(None)
+        with self._visuals_ready:
+            self._stopping = True
+            self._visuals_ready.notify()
         if self._workers is not None:
             self._workers.close()  # a plan in progress fails at once
-        if self._worker is not threading.current_thread():
-            self._worker.join(timeout=WORKER_JOIN_TIMEOUT)
+        for thread in (self._worker, self._messages):
+            if thread is not threading.current_thread():
+                thread.join(timeout=WORKER_JOIN_TIMEOUT)
         super().destroy_node()
 
     def _refusal(self, kind: str, reason: str) -> str:
@@ -753,7 +747,7 @@ class TrailerPlannerNode(Node):
                 return
             # Goals faster than planning coalesce: only the latest one is planned for.
             self._pending_goal = goal
-            self._submit(self._plan_pending_goal, planning=True)
+            self._submit(self._plan_pending_goal)
         except Exception as exc:
             self.get_logger().error(f'goal callback failed: {exc!r}')
 
