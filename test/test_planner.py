@@ -70,22 +70,29 @@ def test_paper_figures_plan_and_closed_loop(name, mode):
 def test_crossing_times_lie_on_the_locus_and_converge_fast(name, monkeypatch):
     """Each crossing time puts θ2 − θ1 on ±π/2 to rounding; the refinement is superlinear.
 
-    The grid plus at most 10 refinement passes: bisection from the grid's brackets to
-    1e-13 would take more than 30 (the guard of the Illinois step once made it fall
-    back to bisection).
+    The grid plus at most 10 one-point iterations a crossing: bisection from the grid's
+    brackets to 1e-13 would take more than 30 (the guard of the Illinois step once made
+    it fall back to bisection).
     """
     start, goal = FIGURES[name]
     segment = plan(start, goal, mode='minimal', duration=1.0).segments[0]
-    passes = []
-    evaluate = type(segment.trajectory).__call__
+    passes, points = [], []
+    kind = type(segment.trajectory)
+    evaluate, evaluate_at = kind.__call__, kind.at
 
     def counted(self, t):
         passes.append(np.size(t))
         return evaluate(self, t)
 
-    monkeypatch.setattr(type(segment.trajectory), '__call__', counted)
+    def counted_at(self, t):
+        points.append(t)
+        return evaluate_at(self, t)
+
+    monkeypatch.setattr(kind, '__call__', counted)
+    monkeypatch.setattr(kind, 'at', counted_at)
     crossings = segment.singular_crossings()
-    assert len(crossings) == 2 and 1 + 1 <= len(passes) <= 1 + 10
+    # one grid pass, then at most 10 one-point iterations a crossing
+    assert len(crossings) == 2 and len(passes) == 1 and 2 <= len(points) <= 2 * 10
     for joint, t in crossings:
         zeta = segment.configuration(np.array(t))
         assert joint == 2 and abs(math.cos(zeta[4] - zeta[3])) <= 1e-12
@@ -343,8 +350,8 @@ def test_candidates_are_checked_in_order_of_effort(monkeypatch, efforts, verdict
     checks = _Checks(dict(zip(names, verdicts)))
     monkeypatch.setattr(planner, '_single_segment',
                         lambda *args: [(name, f'root-{name}') for name in names])
-    monkeypatch.setattr(planner, 'unit_effort',
-                        lambda chart, trajectory, length: dict(zip(names, efforts))[trajectory])
+    monkeypatch.setattr(planner, 'unit_efforts', lambda items, length: [
+        dict(zip(names, efforts))[trajectory] for _, trajectory in items])
     monkeypatch.setattr(planner, '_check_margin', checks.margin)
     monkeypatch.setattr(planner, '_check_gain', lambda chart, trajectory: 2.0)
     monkeypatch.setattr(planner, '_check_no_fold', lambda chart, trajectory, za: None)
@@ -362,8 +369,8 @@ def test_when_no_candidate_passes_the_first_ones_reason_is_given(monkeypatch):
     from trailer_planner_ros.core import planner
     checks = _Checks({'a': 'first reason', 'b': 'second reason'})
     monkeypatch.setattr(planner, '_single_segment', lambda *args: [('a', 'x'), ('b', 'y')])
-    monkeypatch.setattr(planner, 'unit_effort', lambda chart, trajectory, length:
-                        {'a': 4.0, 'b': 1.0}[trajectory])
+    monkeypatch.setattr(planner, 'unit_efforts', lambda items, length: [
+        {'a': 4.0, 'b': 1.0}[trajectory] for _, trajectory in items])
     monkeypatch.setattr(planner, '_check_margin', checks.margin)
     monkeypatch.setattr(planner, '_check_no_fold', lambda chart, trajectory, za: None)
     with pytest.raises(UnreachableError, match='^first reason$'):

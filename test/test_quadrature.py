@@ -71,6 +71,21 @@ def test_state_and_controls_match_separate_evaluation(seed, n):
 
 
 @pytest.mark.parametrize('seed,n', CASES)
+def test_one_point_evaluation_matches_the_array_evaluation(seed, n):
+    """KRTrajectory.at (plain floats, Clenshaw) = __call__ to rounding, ends included."""
+    flags, p, controls = random_case(seed, n)
+    traj = kr_trajectory(flags, p, controls)
+    ts = np.linspace(0.0, 1.0, 23)
+    exact = traj(ts)
+    scale = max(1.0, float(np.max(np.abs(exact))))
+    one_by_one = np.array([traj.at(t) for t in ts])
+    assert np.max(np.abs(one_by_one - exact)) <= 1e-14 * scale
+    assert all(isinstance(v, float) for v in traj.at(0.5))
+    with pytest.raises(ConfigurationError, match='overflows'):
+        traj.at(1e308)  # (far outside [0, 1]: the polynomials overflow)
+
+
+@pytest.mark.parametrize('seed,n', CASES)
 def test_jacobians_match_central_differences(seed, n):
     """Forward-mode Jacobians of x(1) and x(t_k) = central differences."""
     flags, p, controls = random_case(100 + seed, n)

@@ -10,7 +10,8 @@ from trailer_planner_ros.core import (Chart, ConfigurationError, Pattern, Patter
 from trailer_planner_ros.core.chart import psi_feedback_many
 from trailer_planner_ros.core.quadrature import PolynomialControls, kr_trajectory
 from trailer_planner_ros.core.segment import (EFFORT_NODES, EFFORT_PANELS, adaptive_rule,
-                                              first_round_points, unit_commands, unit_effort,
+                                              adaptive_rules, first_round_points,
+                                              unit_commands, unit_effort, unit_efforts,
                                               unit_summaries)
 
 
@@ -124,6 +125,54 @@ def test_adaptive_rule_with_first_values_calls_nothing_in_the_first_round():
     with pytest.raises(ConfigurationError, match=r'first_values must have shape \(768,\)'):
         adaptive_rule(integrand, panels=EFFORT_PANELS, nodes=EFFORT_NODES,
                       first_values=np.zeros(10))
+
+
+def test_adaptive_rules_in_lockstep_equal_each_rule_alone():
+    # Peaks of different sharpness: the integrals need different numbers of rounds.
+    widths = [0.3, 1e-2, 1e-3, 1e-4]
+    rounds = []
+
+    def peak(width, s):
+        return 1.0 / (width ** 2 + (s - 0.37) ** 2)
+
+    def integrands(indices, grids):
+        rounds.append(list(indices))
+        return [peak(widths[k], grid) for k, grid in zip(indices, grids)]
+
+    together = adaptive_rules(integrands, len(widths), panels=EFFORT_PANELS,
+                              nodes=EFFORT_NODES)
+    for width, (value, s, w) in zip(widths, together):
+        alone = adaptive_rule(lambda x: peak(width, x), panels=EFFORT_PANELS,
+                              nodes=EFFORT_NODES)
+        assert value == alone[0]
+        np.testing.assert_array_equal(s, alone[1])
+        exact = (math.atan(0.63 / width) + math.atan(0.37 / width)) / width
+        assert value == pytest.approx(exact, rel=1e-8)
+    # one call a round for all the integrals still open; the sharpest needs the most
+    assert rounds[0] == [0, 1, 2, 3] and rounds[-1] == [3]
+    assert len(rounds) == max(sum(k in r for r in rounds) for k in range(4))
+
+
+def test_unit_efforts_equal_unit_effort_and_isolate_an_overflow(monkeypatch):
+    items = _segments(2, 3, seed=4)
+    alone = [unit_effort(chart, trajectory, 1.3) for chart, trajectory in items]
+    assert unit_efforts(items, 1.3) == pytest.approx(alone, rel=1e-13)
+    # A path whose psi overflows (stand-in: its evaluation raises as psi would): inf
+    # for it, the others unchanged; or the error.
+    import trailer_planner_ros.core.segment as segment_module
+    commands_many = segment_module._commands_many
+
+    def overflowing(members, grids):
+        if any(trajectory is items[1][1] for _, trajectory in members):
+            raise ConfigurationError('KR coordinates too large: psi overflows')
+        return commands_many(members, grids)
+
+    monkeypatch.setattr(segment_module, '_commands_many', overflowing)
+    mixed = unit_efforts(items, 1.3)
+    assert mixed[1] == math.inf
+    assert [mixed[0], mixed[2]] == pytest.approx([alone[0], alone[2]], rel=1e-13)
+    with pytest.raises(ConfigurationError, match='psi overflows'):
+        unit_efforts(items, 1.3, overflow_raises=True)
 
 
 def test_a_plans_effort_is_the_sum_of_its_segments():

@@ -75,7 +75,7 @@ from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
 from .route import (LineTracking, MeanHeading, SteeringLaw, car_position, drive_forward,
                     forward_motion, forward_way_points, track_line)
-from .segment import Segment, unit_commands, unit_effort, unit_summaries
+from .segment import Segment, unit_commands, unit_efforts, unit_summaries
 from .sensitivity import SAMPLES as GAIN_SAMPLES, closed_loop_gain
 from .solver import meeting_points, minimal_structure, project_to_endpoint, solve_minimal
 
@@ -392,13 +392,12 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     # the first (least-effort) candidate that passes them all; that candidate is the
     # least-effort one among those that pass, as if every candidate were checked.
     # Candidates whose effort cannot be computed come last, in their original order.
+    # (all candidates' efforts in lockstep rounds, one compiled pass a round; a
+    # candidate whose commands overflow somewhere along its path gets inf)
     efforts = [math.nan] * len(candidates)
     if len(candidates) > 1:
-        for k, (trajectory, _) in enumerate(candidates):
-            try:
-                efforts[k] = unit_effort(chart, trajectory, hitch_length)
-            except (ConfigurationError, np.linalg.LinAlgError):
-                efforts[k] = math.inf  # the commands overflow somewhere along the path
+        efforts = unit_efforts([(chart, trajectory) for trajectory, _ in candidates],
+                               hitch_length)
     ranked = sorted((k for k in range(len(candidates)) if np.isfinite(efforts[k])),
                     key=lambda k: efforts[k])
     order = ranked + [k for k in range(len(candidates)) if k not in ranked]

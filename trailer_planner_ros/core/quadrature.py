@@ -25,7 +25,9 @@ products (Leibniz rule), so it is exact up to rounding.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 from functools import lru_cache
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -600,6 +602,34 @@ class KRTrajectory:
             v2 = vander[:, :u2.size] @ u2
         _finite((x, v1, v2), 'the trajectory x(t) or the controls u1(t), u2(t)')
         return x, v1, v2
+
+    def at(self, t: float) -> list[float]:
+        """Evaluate x(t) at one time t in plain floats (Clenshaw's recurrence).
+
+        For the sequential root searches along a segment, where one point is evaluated
+        at a time: about 5 µs for two trailers against 30 µs for ``self(t)`` (numpy's
+        overhead on one point). Values are those of ``self(t)`` to rounding.
+
+        Raises
+        ------
+        ConfigurationError
+            The value is not finite (overflow).
+        """
+        s2 = 2.0 * (2.0 * float(t) - 1.0)
+        out = []
+        for row in self._coefficient_rows:
+            b1 = b2 = 0.0
+            for c in row[:0:-1]:
+                b1, b2 = c + s2 * b1 - b2, b1
+            out.append(row[0] + 0.5 * s2 * b1 - b2)
+        if not all(math.isfinite(v) for v in out):
+            raise ConfigurationError('the trajectory x(t) overflows to non-finite values')
+        return out
+
+    @functools.cached_property
+    def _coefficient_rows(self) -> list[list[float]]:
+        rows = self.coefficients.tolist()
+        return [row[:degree + 1] for row, degree in zip(rows, self.degrees)]
 
     def derivative(self, t: np.ndarray) -> np.ndarray:
         """Evaluate x'(t) (derivative of the polynomials), shape (..., N)."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 import functools
 import math
-from typing import Sequence
+from typing import Generator, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -23,8 +23,8 @@ from .errors import ConfigurationError, PlanningError
 from .quadrature import KRTrajectory, kr_trajectory
 from .solver import TOLERANCE, project_to_endpoint
 
-__all__ = ['Segment', 'adaptive_rule', 'first_round_points', 'gauss_nodes', 'unit_commands',
-           'unit_effort', 'unit_summaries',
+__all__ = ['Segment', 'adaptive_rule', 'adaptive_rules', 'first_round_points', 'gauss_nodes',
+           'unit_commands', 'unit_effort', 'unit_efforts', 'unit_summaries',
            'REANCHOR_ITERATIONS', 'REANCHOR_FALLBACK_TOLERANCE', 'REANCHOR_UNDAMPED_STEPS']
 
 #: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
@@ -101,6 +101,7 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
     running total into ``split`` equal parts (four: the sharp peaks of violent plans
     are resolved in half the rounds of bisection, and a round's cost is mostly its
     fixed overhead); the loop is bounded by ``max_rounds`` and ``max_panels``.
+    :func:`adaptive_rules` runs several such integrals in lockstep.
 
     Parameters
     ----------
@@ -118,6 +119,51 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
         The final nodes and weights (the fine rule of every panel), usable as a
         quadrature rule adapted to this integrand.
     """
+    return adaptive_rules(lambda _, grids: [integrand(grids[0])], 1, tolerance, panels, nodes,
+                          max_rounds, max_panels, split,
+                          None if first_values is None else [first_values])[0]
+
+
+def adaptive_rules(integrands, count: int, tolerance: float = 1e-8, panels: int = 16,
+                   nodes: int = 6, max_rounds: int = 14, max_panels: int = 4096,
+                   split: int = 4, first_values: Sequence[np.ndarray | None] | None = None
+                   ) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """Run :func:`adaptive_rule` on ``count`` integrals in lockstep.
+
+    ``integrands(indices, grids)`` maps the indices of the integrals still open and
+    their point arrays to the list of their values; it is called once a round, so that
+    one compiled pass serves every integral (a pass costs mostly its fixed overhead).
+    ``first_values``: per integral, as in :func:`adaptive_rule`, or None. Each result
+    equals :func:`adaptive_rule`'s for that integral alone.
+    """
+    firsts = list(first_values) if first_values is not None else [None] * count
+    rules = [_adaptive_rounds(tolerance, panels, nodes, max_rounds, max_panels, split)
+             for _ in range(count)]
+    results: list = [None] * count
+    wanted = {k: next(rule) for k, rule in enumerate(rules)}
+    given = {k: firsts[k] for k in wanted if firsts[k] is not None}
+    while wanted:
+        open_ = [k for k in wanted if k not in given]
+        values = dict(given)
+        if open_:
+            values.update(zip(open_, integrands(open_, [wanted[k] for k in open_])))
+        given = {}
+        for k in list(wanted):
+            try:
+                wanted[k] = rules[k].send(np.asarray(values[k], dtype=float))
+            except StopIteration as stop:
+                results[k] = stop.value
+                del wanted[k]
+    return results
+
+
+def _adaptive_rounds(tolerance: float, panels: int, nodes: int, max_rounds: int,
+                     max_panels: int, split: int
+                     ) -> Generator[np.ndarray, np.ndarray, tuple[float, np.ndarray, np.ndarray]]:
+    """Run :func:`adaptive_rule`'s rounds as a generator: yield points, receive values.
+
+    The generator's return value is (value, s, w).
+    """
     _, coarse_w = _legendre_rule(nodes)
     _, fine_w = _legendre_rule(2 * nodes)
     edges = np.linspace(0.0, 1.0, panels + 1)
@@ -129,22 +175,19 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
         half = 0.5 * widths[:, None]
         points = _round_points(lefts, widths, nodes)
         xs_c, xs_f = points[:lefts.size * nodes], points[lefts.size * nodes:]
-        if round_index == 0 and first_values is not None:
-            values = np.asarray(first_values, dtype=float)
-            if values.shape != points.shape:
-                raise ConfigurationError(f'first_values must have shape {points.shape}, '
-                                         f'got {values.shape}')
-        else:
-            values = integrand(points)
+        values = yield points
+        if values.shape != points.shape:
+            raise ConfigurationError(f'first_values must have shape {points.shape}, '
+                                     f'got {values.shape}')
         vc = values[:xs_c.size].reshape(-1, nodes)
         vf = values[xs_c.size:].reshape(-1, 2 * nodes)
         est_c = np.sum(vc * coarse_w[None, :], axis=1) * half[:, 0]
         est_f = np.sum(vf * fine_w[None, :], axis=1) * half[:, 0]
-        total = total_done + float(np.sum(est_f))
-        bad = np.abs(est_f - est_c) > tolerance * max(abs(total), 1e-300) / max(1, len(est_f))
         if not np.all(np.isfinite(est_f)):
             weights = np.repeat(half[:, 0], 2 * nodes) * np.tile(fine_w, len(half))
             return float('inf'), xs_f, weights
+        total = total_done + float(np.sum(est_f))
+        bad = np.abs(est_f - est_c) > tolerance * max(abs(total), 1e-300) / max(1, len(est_f))
         open_panels = sum(len(w) for w in done_w) // (2 * nodes) + len(est_f)
         last = round_index == max_rounds - 1 or open_panels + (split - 1) * np.count_nonzero(
             bad) > max_panels
@@ -217,6 +260,42 @@ def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.
 
     return adaptive_rule(integrand, tolerance=tolerance, panels=EFFORT_PANELS,
                          nodes=EFFORT_NODES, first_values=first_values)[0]
+
+
+def unit_efforts(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: float = 1.0,
+                 tolerance: float = 1e-8,
+                 first_values: Sequence[np.ndarray | None] | None = None,
+                 overflow_raises: bool = False) -> list[float]:
+    """Return :func:`unit_effort` of several (chart, trajectory), in lockstep rounds.
+
+    Each round of the adaptive rule is one compiled pass per chart pattern for all the
+    segments still open (:func:`adaptive_rules`); the values equal the one-at-a-time
+    ones. ``first_values``: per segment, as in :func:`unit_effort`, or None. A segment
+    whose path overflows gets ``inf``, or with ``overflow_raises`` the
+    :class:`ConfigurationError` that :func:`unit_effort` raises.
+    """
+    members = list(items)
+    overflowed: set[int] = set()
+
+    def integrands(indices: list[int], grids: list[np.ndarray]) -> list[np.ndarray]:
+        try:
+            commands = _commands_many([members[k] for k in indices], grids)
+        except (ConfigurationError, np.linalg.LinAlgError):
+            if overflow_raises:
+                raise
+            commands = []  # one of them overflows: evaluate them one by one
+            for k, grid in zip(indices, grids):
+                try:
+                    commands.append(_commands_many([members[k]], [grid])[0])
+                except (ConfigurationError, np.linalg.LinAlgError):
+                    overflowed.add(k)
+                    commands.append((np.full(grid.shape, np.inf), np.zeros(grid.shape)))
+        return [v1 ** 2 + (hitch_length * v2) ** 2 for v1, v2 in commands]
+
+    results = adaptive_rules(integrands, len(members), tolerance, EFFORT_PANELS,
+                             EFFORT_NODES, first_values=first_values)
+    return [math.inf if k in overflowed else value
+            for k, (value, _, _) in enumerate(results)]
 
 
 def _commands_many(items: Sequence[tuple[Chart, KRTrajectory]], grids: Sequence[np.ndarray]
@@ -305,15 +384,15 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
                     best_s[k][column] = float(zooms[k][column][j])
                     best[k][column] = float(local[j])
         width /= 16.0
-    # Step 3: the efforts, from the first round already evaluated (the adaptive rule
-    # refines a segment on its own only where that round is not accurate enough).
-    out = []
-    for k, (chart, trajectory) in enumerate(items):
-        effort = known[k]
-        if not math.isfinite(effort):
-            effort = unit_effort(chart, trajectory, hitch_length, first_values=firsts[k])
-        out.append((best[k][0], best[k][1] * hitch_length, effort))
-    return out
+    # Step 3: the efforts not known, from the first round already evaluated (the
+    # adaptive rule refines the segments where that round is not accurate enough, all
+    # of them in lockstep rounds).
+    unknown = [k for k in range(len(items)) if not math.isfinite(known[k])]
+    efforts = unit_efforts([items[k] for k in unknown], hitch_length,
+                           first_values=[firsts[k] for k in unknown], overflow_raises=True)
+    for k, effort in zip(unknown, efforts):
+        known[k] = effort
+    return [(best[k][0], best[k][1] * hitch_length, known[k]) for k in range(len(items))]
 
 
 @dataclass(frozen=True, eq=False)
@@ -555,55 +634,51 @@ class Segment:
     def singular_crossings(self, samples: int = 401) -> list[tuple[int, float]]:
         """Find the joints i and times t where θ_i − θ_{i−1} crosses ±π/2 inside the segment.
 
-        Sign changes of cos(θ_i − θ_{i−1}) on a fine grid, refined by a vectorised
-        Illinois iteration to 1e-13 in s or |cos| ≤ 1e-14 (60 iterations at most).
+        Sign changes of cos(θ_i − θ_{i−1}) on a fine grid, each refined by the Illinois
+        iteration (modified regula falsi) to 1e-13 in s or |cos| ≤ 1e-14 (60 iterations
+        at most), one point at a time in plain floats (``KRTrajectory.at`` and the
+        chart's one-point ψ: some 10 µs an iteration against 100 µs for a numpy pass).
         Returns a list of (joint, physical time).
         """
         n = self.chart.trailers
         if n == 0:
             return []
         s = np.linspace(0.0, 1.0, samples)
-
-        def cosines(values: np.ndarray) -> np.ndarray:
-            theta = self.chart.psi(self.trajectory(values))[..., 2:]
-            return np.cos(np.diff(theta, axis=-1))
-
-        g = cosines(s)
+        theta = self.chart.psi(self.trajectory(s))[:, 2:]
+        g = np.cos(np.diff(theta, axis=-1))
         # Brackets [s_k, s_{k+1}] with a sign change of cos(θ_i − θ_{i−1}); a joint
         # exactly on the locus at a segment end (|cos| at rounding level) touches it
         # without crossing, so such values count as zero, not as a sign.
         g = np.where(np.abs(g) < 1e-10, 0.0, g)
         ks, joints = np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)
-        if ks.size == 0:
-            return []
-        lo, hi = s[ks].copy(), s[ks + 1].copy()
-        g_lo = g[ks, joints].copy()
-        g_hi = g[ks + 1, joints].copy()
-        rows = np.arange(ks.size)
-        # Vectorised Illinois (modified regula falsi) on all brackets at once. A bracket
-        # is done when it is narrower than 1e-13 or its newest iterate has |cos| at
-        # rounding level; it is frozen then (further steps on rounding noise wander).
-        root = hi.copy()
-        done = np.zeros(ks.size, dtype=bool)
-        for _ in range(60):
-            with np.errstate(divide='ignore', invalid='ignore'):
-                # (a frozen bracket may have g_hi = g_lo: its step is not finite)
-                mid = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-            # lo is the kept end, hi the newest iterate: either may be the larger.
-            left, right = np.minimum(lo, hi), np.maximum(lo, hi)
-            mid = np.where((mid <= left) | (mid >= right) | ~np.isfinite(mid),
-                           0.5 * (lo + hi), mid)
-            g_mid = cosines(mid)[rows, joints]
-            same = np.sign(g_mid) == np.sign(g_hi)
-            lo = np.where(same, lo, hi)
-            g_lo = np.where(same, 0.5 * g_lo, g_hi)
-            hi, g_hi = mid, g_mid
-            finished = ~done & ((np.abs(hi - lo) < 1e-13) | (np.abs(g_mid) <= 1e-14))
-            root = np.where(finished, hi, root)
-            done |= finished
-            if np.all(done):
-                break
-        root = np.where(done, root, hi)
-        out = [(int(j) + 1, self.t_start + float(t) * self.duration)
-               for j, t in zip(joints, root)]
+        out = []
+        for k, joint in zip(ks.tolist(), joints.tolist()):
+            root = self._crossing(joint, float(s[k]), float(s[k + 1]), float(g[k, joint]),
+                                  float(g[k + 1, joint]))
+            out.append((joint + 1, self.t_start + root * self.duration))
         return sorted(out, key=lambda item: item[1])
+
+    def _crossing(self, joint: int, lo: float, hi: float, g_lo: float, g_hi: float
+                  ) -> float:
+        """Refine one bracket of cos(θ_{joint+1} − θ_joint) = 0 (Illinois), in s."""
+        def cosine(value: float) -> float:
+            zeta = self.chart.psi(np.array(self.trajectory.at(value)))
+            return math.cos(zeta[joint + 3] - zeta[joint + 2])
+
+        # lo is the kept end, hi the newest iterate: either may be the larger. The
+        # search stops once the bracket is narrower than 1e-13 or the newest iterate has
+        # |cos| at rounding level (further steps on rounding noise wander).
+        for _ in range(60):
+            mid = hi - g_hi * (hi - lo) / (g_hi - g_lo) if g_hi != g_lo else math.nan
+            left, right = min(lo, hi), max(lo, hi)
+            if not left < mid < right:
+                mid = 0.5 * (lo + hi)
+            g_mid = cosine(mid)
+            if math.copysign(1.0, g_mid) == math.copysign(1.0, g_hi):
+                g_lo *= 0.5
+            else:
+                lo, g_lo = hi, g_hi
+            hi, g_hi = mid, g_mid
+            if abs(hi - lo) < 1e-13 or abs(g_mid) <= 1e-14:
+                break
+        return hi
