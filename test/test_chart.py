@@ -2,6 +2,7 @@
 
 import itertools
 import math
+import re
 import zlib
 
 import numpy as np
@@ -132,6 +133,35 @@ def test_psi_feedback_is_psi_then_feedback_and_margins(case):
     overflowing[:, 0] = np.inf  # ξ passes through ψ unchanged
     with pytest.raises(ConfigurationError, match='psi overflows'):
         chart.psi_feedback(overflowing)
+
+
+@pytest.mark.parametrize('case', CASES[::3], ids=case_id)
+def test_commands_at_one_configuration_equal_the_array_path(case):
+    """Chart.commands_at (plain floats) = Chart.commands, values and errors."""
+    branch, flags = case
+    rng = np.random.default_rng(23 + zlib.crc32(case_id(case).encode()))
+    chart = Chart(base_point(rng, branch, flags))
+    inside = domain_points(rng, chart, count=20, spread=0.4)
+    around = chart.base + rng.normal(scale=0.8, size=(40, chart.dimension))
+    refused = 0
+    for zeta in np.concatenate([inside, around]):
+        u1, u2 = rng.normal(size=2)
+        for check in (True, False):
+            try:
+                expected = tuple(float(v) for v in chart.commands(zeta, u1, u2, check=check))
+            except ChartDomainError as exc:
+                refused += 1
+                with pytest.raises(ChartDomainError, match=re.escape(str(exc))):
+                    chart.commands_at(zeta.tolist(), u1, u2, check=check)
+                continue
+            got = chart.commands_at(zeta.tolist(), u1, u2, check=check)
+            assert all(isinstance(v, float) for v in got)
+            np.testing.assert_allclose(got, expected, rtol=1e-14, atol=0.0)
+    assert refused > 0 or not flags  # some of the wide draws leave the chart
+    with pytest.raises(ConfigurationError, match='non-finite'):
+        chart.commands_at([math.nan] * chart.dimension, 0.0, 1.0)
+    with pytest.raises(ConfigurationError, match='must have'):
+        chart.commands_at([0.0] * (chart.dimension + 1), 0.0, 1.0)
 
 
 def paper_two_trailer(zeta):

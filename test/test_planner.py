@@ -6,8 +6,8 @@ import re
 import numpy as np
 import pytest
 
-from trailer_planner_ros.core import (Chart, ConfigurationError, UnreachableError, execute,
-                                      plan)
+from trailer_planner_ros.core import (Chart, ChartDomainError, ConfigurationError,
+                                      UnreachableError, execute, plan)
 from trailer_planner_ros.core.planner import configuration_error, select_chart
 from trailer_planner_ros.core.plan import Plan
 from trailer_planner_ros.core.quadrature import kr_trajectory
@@ -192,6 +192,28 @@ def test_plan_object_api():
     assert isinstance(result.segments[0].chart, Chart)
     with pytest.raises(ConfigurationError, match='sample rate must be a positive number'):
         result.sample(0.0)
+
+
+def test_one_point_evaluations_equal_the_array_paths():
+    """Segment.feedback_commands and Plan.configuration at one time = the array paths."""
+    start, goal = FIGURE_1
+    result = plan([3.0, -2.0] + start[2:], [3.0, -1.0] + goal[2:], mode='minimal',
+                  duration=2.0, hitch_length=1.7)
+    rng = np.random.default_rng(8)
+    segment = result.segments[0]
+    for t in rng.uniform(0.0, 2.0, 12):
+        planned = result.configuration(t)
+        along = result.configuration(np.array([t]))[0]
+        np.testing.assert_allclose(planned, along, rtol=1e-13, atol=1e-13)
+        zeta = planned + rng.normal(scale=1e-3, size=planned.size)
+        u1, u2 = segment.trajectory.controls.evaluate(np.array([segment.local_time(t)]))
+        w1, w2 = segment.chart.commands(segment.to_unit(zeta), float(u1[0]), float(u2[0]))
+        expected = (float(w1) / segment.duration,
+                    float(w2) * segment.hitch_length / segment.duration)
+        got = segment.feedback_commands(t, zeta)
+        np.testing.assert_allclose(got, expected, rtol=1e-13, atol=1e-13)
+    with pytest.raises(ChartDomainError, match='outside chart'):
+        segment.feedback_commands(1.0, np.array([3.0, -2.0, 0.0, 2.0, 2.0]))
 
 
 @pytest.mark.parametrize('kwargs, error, match', [

@@ -83,6 +83,13 @@ def test_one_point_evaluation_matches_the_array_evaluation(seed, n):
     assert all(isinstance(v, float) for v in traj.at(0.5))
     with pytest.raises(ConfigurationError, match='overflows'):
         traj.at(1e308)  # (far outside [0, 1]: the polynomials overflow)
+    u1, u2 = controls.evaluate(ts)
+    at = np.array([controls.at(t) for t in ts])
+    assert np.max(np.abs(at[:, 0] - u1)) <= 1e-14 * max(1.0, float(np.max(np.abs(u1))))
+    assert np.max(np.abs(at[:, 1] - u2)) <= 1e-14 * max(1.0, float(np.max(np.abs(u2))))
+    if controls.degrees != (0, 0):
+        with pytest.raises(ConfigurationError, match='controls u1'):
+            controls.at(1e308)
 
 
 @pytest.mark.parametrize('seed,n', CASES)

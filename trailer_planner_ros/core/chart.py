@@ -690,6 +690,66 @@ class Chart:
                                      f'configurations: {exc}') from None
         return v1, v2
 
+    def commands_at(self, zeta: Sequence[float], u1: float, u2: float, check: bool = True
+                    ) -> tuple[float, float]:
+        """Evaluate :meth:`commands` at one configuration, in plain floats.
+
+        The closed loop's path (a command period, an integrator's right-hand side): the
+        chart's expressions on Python floats, without numpy's per-operation overhead
+        (for two trailers about 15 µs against 80 µs). Where the floats cannot decide
+        (a malformed or non-finite input, a pole, an overflow, a margin within 1e-12 of
+        the boundary) it defers to :meth:`commands`, whose results and errors it
+        returns.
+
+        Parameters
+        ----------
+        zeta : sequence of float, length n + 3
+        u1, u2 : float
+            KR controls.
+        check : bool
+            As in :meth:`commands`.
+
+        Returns
+        -------
+        v1, v2 : float
+        """
+        try:
+            z = [float(v) for v in zeta]
+            w1, w2 = float(u1), float(u2)
+            if len(z) != self.dimension or not all(math.isfinite(v) for v in z) or not (
+                    math.isfinite(w1) and math.isfinite(w2)) or not max(
+                    abs(v) for v in z[2:]) <= MAX_MAGNITUDE:
+                raise ValueError
+            theta = z[2:]
+            hitches = [theta[i] - theta[i - 1] for i in range(1, len(theta))]
+            atoms = ([math.sin(theta[0]), math.cos(theta[0])] + [math.sin(h) for h in hitches]
+                     + [math.cos(h) for h in hitches])
+            values = self.functions.core(atoms)
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError
+            if check and not min(self._float_margins(atoms, values)) > 1e-12:
+                raise ValueError
+            nu, eta, mu = values[-3:]
+            v2 = w2 / mu
+            return (w1 - eta * v2) / nu, v2
+        except (ArithmeticError, ValueError, TypeError):
+            v1, v2 = self.commands(np.asarray(zeta, dtype=float), u1, u2, check=check)
+            return float(v1), float(v2)
+
+    def _float_margins(self, atoms: Sequence[float], values: Sequence[float]) -> list[float]:
+        """:meth:`_margins_of_levels` of one configuration, in plain floats."""
+        n = self.trailers
+        levels = values[n + 1:]
+        raw = [atoms[1] if self.pattern.branch == 'tan' else atoms[0]]
+        for i in range(1, n + 1):
+            if self.pattern.singular[i - 1]:
+                nu, eta = levels[3 * (i - 1)], levels[3 * (i - 1) + 1]
+                sign = (nu > 0.0) - (nu < 0.0)
+                raw.append(levels[3 * i + 2] * sign / math.hypot(nu, eta))
+            else:
+                raw.append(atoms[2 + n + i - 1])
+        return [r * (-1.0) ** m for r, m in zip(raw, self.sheets)]
+
     def psi(self, x: ArrayLike) -> np.ndarray:
         """Evaluate the inverse chart ζ = ψ(x) on this chart's sheets (closed form).
 

@@ -169,7 +169,10 @@ class Plan:
 
     def configuration(self, t: Any) -> np.ndarray:
         """Evaluate ζ(t) = ψ(x(t)), shape t.shape + (n + 3,), at t in s (clipped to [0, T])."""
-        return self._gather(t, 'configuration', self.trailers + 3)
+        times = self._times(t)
+        if times.ndim == 0:  # one time (the closed loop's reference): no gathering
+            return self.segment_at(float(times)).configuration(times)
+        return self._gather(times, 'configuration', self.trailers + 3)
 
     def kr_state(self, t: Any) -> np.ndarray:
         """Evaluate the KR coordinates x(t) in the active segment's chart, shape t.shape + (N,)."""

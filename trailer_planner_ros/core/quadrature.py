@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import functools
 from functools import lru_cache
 import math
+from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -82,6 +83,15 @@ def _coefficients(values: ArrayLike, name: str) -> np.ndarray:
     return arr
 
 
+def _clenshaw(row: Sequence[float], t: float) -> float:
+    """Evaluate Σ_k row[k] T_k(2t − 1) at one time t in plain floats (Clenshaw)."""
+    s2 = 2.0 * (2.0 * t - 1.0)
+    b1 = b2 = 0.0
+    for c in row[:0:-1]:
+        b1, b2 = c + s2 * b1 - b2, b1
+    return row[0] + 0.5 * s2 * b1 - b2
+
+
 @dataclass(frozen=True, eq=False)
 class PolynomialControls:
     """Polynomial controls u1(t), u2(t) on t ∈ [0, 1] in the shifted Chebyshev basis.
@@ -128,6 +138,24 @@ class PolynomialControls:
                 and np.array_equal(self.u2, other.u2))
 
     __hash__ = None  # type: ignore[assignment]
+
+    def at(self, t: float) -> tuple[float, float]:
+        """Return u1(t), u2(t) at one time t as plain floats (see :meth:`KRTrajectory.at`).
+
+        Raises
+        ------
+        ConfigurationError
+            The values are not finite (overflow).
+        """
+        u1, u2 = (_clenshaw(row, float(t)) for row in self._rows)
+        if not (math.isfinite(u1) and math.isfinite(u2)):
+            raise ConfigurationError('the controls u1(t), u2(t) overflow to non-finite '
+                                     'values')
+        return u1, u2
+
+    @functools.cached_property
+    def _rows(self) -> tuple[list[float], list[float]]:
+        return self.u1.tolist(), self.u2.tolist()
 
     @property
     def degrees(self) -> tuple[int, int]:
@@ -615,13 +643,8 @@ class KRTrajectory:
         ConfigurationError
             The value is not finite (overflow).
         """
-        s2 = 2.0 * (2.0 * float(t) - 1.0)
-        out = []
-        for row in self._coefficient_rows:
-            b1 = b2 = 0.0
-            for c in row[:0:-1]:
-                b1, b2 = c + s2 * b1 - b2, b1
-            out.append(row[0] + 0.5 * s2 * b1 - b2)
+        time = float(t)
+        out = [_clenshaw(row, time) for row in self._coefficient_rows]
         if not all(math.isfinite(v) for v in out):
             raise ConfigurationError('the trajectory x(t) overflows to non-finite values')
         return out

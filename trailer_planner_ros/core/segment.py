@@ -552,6 +552,8 @@ class Segment:
     def configuration(self, t: np.ndarray) -> np.ndarray:
         """Evaluate the planned configuration at times t (s), shape t.shape + (n + 3,)."""
         s = self.local_time(t)
+        if s.ndim == 0:  # one time: plain floats (KRTrajectory.at, the one-point psi)
+            return self.to_physical(self.chart.psi(np.array(self.trajectory.at(float(s)))))
         return self.to_physical(self.chart.psi(self.trajectory(s)))
 
     def kr_state(self, t: np.ndarray) -> np.ndarray:
@@ -580,11 +582,15 @@ class Segment:
         ChartDomainError
             The measured configuration is outside this segment's chart.
         """
-        s = float(self.local_time(t))
-        u1, u2 = self.trajectory.controls.evaluate(np.array([s]))
-        v1, v2 = self.chart.commands(self.to_unit(np.asarray(zeta, dtype=float)),
-                                     float(u1[0]), float(u2[0]), check=check)
-        return float(v1) / self.duration, float(v2) * self.hitch_length / self.duration
+        # One point: plain floats throughout (PolynomialControls.at, Chart.commands_at).
+        s = min(max((float(t) - self.t_start) / self.duration, 0.0), 1.0)
+        u1, u2 = self.trajectory.controls.at(s)
+        z = [float(v) for v in np.asarray(zeta, dtype=float).reshape(-1)]
+        if len(z) >= 2:
+            z[0] = (z[0] - self.origin[0]) / self.hitch_length
+            z[1] = (z[1] - self.origin[1]) / self.hitch_length
+        v1, v2 = self.chart.commands_at(z, u1, u2, check=check)
+        return v1 / self.duration, v2 * self.hitch_length / self.duration
 
     def unit_effort(self) -> float:
         """Return ∫_0^1 (ṽ1² + L² ṽ2²) ds on the unit model (adaptive Gauss–Legendre, 1e-8)."""
