@@ -12,6 +12,12 @@ scripts, else ``python -m``) and measures from this process:
 * optionally (``--rates``) the final configuration error of the paper's Figure 1
   executed at several command rates, in lock-step simulated time.
 
+For the round trip and the cmd_vel timing the simulator runs on its node clock (no
+``/clock``) and steps every ``--simulator-step`` s (default 0.01: one step a command
+period). Its default step, 1 ms, is for simulated time; it is a 1 kHz Python loop that
+takes a good part of one of this machine's two cores from the planner: measured, the
+round trip's planning went from 7.6 ms to 12.7 ms with it (``--simulator-step 0.001``).
+
 Run it under ``scripts/ros_env.sh`` (own ROS domain), e.g.
 ``bash -c '. scripts/ros_env.sh && .venv/bin/python bench/bench_ros.py'``.
 """
@@ -136,10 +142,11 @@ def first_plan(executor, plan, timeout: float = 30.0):
     return response
 
 
-def round_trip(node, executor, calls: int, mode: str) -> dict:
+def round_trip(node, executor, calls: int, mode: str, step: float) -> dict:
     """Measure ``~/plan`` round trips (each followed by ``~/cancel``)."""
     ns = f'/bench_rt_{mode}'
-    pair = Pair(ns, params({'goal': NEAR_GOAL, 'mode': mode}), params({}))
+    pair = Pair(ns, params({'goal': NEAR_GOAL, 'mode': mode}),
+                params({'publish_clock': False, 'step': step}))
     try:
         plan = node.create_client(Trigger, f'{ns}/trailer_planner/plan')
         cancel = node.create_client(Trigger, f'{ns}/trailer_planner/cancel')
@@ -168,11 +175,12 @@ def round_trip(node, executor, calls: int, mode: str) -> dict:
         pair.close()
 
 
-def jitter(node, executor, seconds: float) -> dict:
+def jitter(node, executor, seconds: float, step: float) -> dict:
     """Measure cmd_vel periods at 100 Hz on the wall clock during a maneuver."""
     ns = '/bench_jitter'
     pair = Pair(ns, params({'goal': GOAL, 'use_sim_time': False, 'command_rate': 100.0}),
-                params({'publish_clock': False, 'initial_configuration': FIGURE1}))
+                params({'publish_clock': False, 'step': step,
+                        'initial_configuration': FIGURE1}))
     try:
         plan = node.create_client(Trigger, f'{ns}/trailer_planner/plan')
         received: list = []
@@ -262,16 +270,20 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--rates', type=float, nargs='*', default=[])
     parser.add_argument('--modes', nargs='*', default=['minimal', 'gentle'])
+    parser.add_argument('--simulator-step', type=float, default=0.01,
+                        help='simulator step (s) for the round trip and the cmd_vel timing')
     args = parser.parse_args()
     rclpy.init()
     node = rclpy.create_node('bench_ros_client')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    results: dict = {'machine': {'cpus': os.cpu_count()}}
+    results: dict = {'machine': {'cpus': os.cpu_count()},
+                     'simulator_step_s': args.simulator_step}
     try:
-        results['plan_round_trip'] = [round_trip(node, executor, args.calls, mode)
-                                      for mode in args.modes]
-        results['cmd_vel_timing'] = jitter(node, executor, args.seconds)
+        results['plan_round_trip'] = [
+            round_trip(node, executor, args.calls, mode, args.simulator_step)
+            for mode in args.modes]
+        results['cmd_vel_timing'] = jitter(node, executor, args.seconds, args.simulator_step)
         if args.rates:
             results['final_error_by_rate'] = rate_errors(node, executor, args.rates)
     finally:
