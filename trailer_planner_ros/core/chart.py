@@ -952,14 +952,23 @@ def psi_feedback_many(charts: Sequence[Chart], xs: Sequence[np.ndarray]
         part_sheets = sheets if isinstance(sheets, tuple) else [m[lo:lo + chunk]
                                                                 for m in sheets]
         with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-            out = psi_levels([x[lo:lo + chunk, k] for k in range(dim)], part_sheets,
-                             _MathArrays)
-            zetas.append(np.stack(np.broadcast_arrays(*out[:dim]), axis=-1))
-            tops.append([np.broadcast_to(v, zetas[-1].shape[:-1]) * 1.0
-                         for v in out[dim + 3 * n:dim + 3 * n + 3]])
+            columns = [x[lo:lo + chunk, k] for k in range(dim)]
+            out = psi_levels(columns, part_sheets, _MathArrays)
+            # (column by column into fresh arrays: constants broadcast, nothing aliases
+            # the generated code's intermediates)
+            part = np.empty((len(columns[0]), dim))
+            for k in range(dim):
+                part[:, k] = out[k]
+            zetas.append(part)
+            top = np.empty((3, len(columns[0])))
+            for k in range(3):
+                top[k] = out[dim + 3 * n + k]
+            tops.append(top)
         del out
-    zeta = np.concatenate(zetas) if zetas else np.zeros((0, dim))
-    top = [np.concatenate([t[k] for t in tops]) if tops else np.zeros(0) for k in range(3)]
+    zeta = (zetas[0] if len(zetas) == 1 else np.concatenate(zetas)) if zetas \
+        else np.zeros((0, dim))
+    top = (tops[0] if len(tops) == 1 else np.concatenate(tops, axis=1)) if tops \
+        else np.zeros((3, 0))
     results: list = []
     for lo, hi in zip(np.cumsum([0] + sizes[:-1]), np.cumsum(sizes)):
         part = zeta[lo:hi]

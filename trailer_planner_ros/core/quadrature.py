@@ -621,15 +621,24 @@ class KRTrajectory:
         if times.ndim != 1:
             raise ConfigurationError(f'times t must be one-dimensional, got shape '
                                      f'{times.shape}')
+        stacked = self._stacked_coefficients
+        with np.errstate(over='ignore', invalid='ignore'):
+            values = cheb.chebvander(2.0 * times - 1.0, stacked.shape[0] - 1) @ stacked
+        _finite((values,), 'the trajectory x(t) or the controls u1(t), u2(t)')
+        dim = self.coefficients.shape[0]
+        return values[:, :dim], values[:, dim], values[:, dim + 1]
+
+    @functools.cached_property
+    def _stacked_coefficients(self) -> np.ndarray:
+        """Coefficients of x_1..x_N, u1, u2 as columns, zero-padded, shape (width, N + 2)."""
         u1, u2 = self.controls.u1, self.controls.u2
         width = max(self.coefficients.shape[1], u1.size, u2.size)
-        with np.errstate(over='ignore', invalid='ignore'):
-            vander = cheb.chebvander(2.0 * times - 1.0, width - 1)
-            x = vander[:, :self.coefficients.shape[1]] @ self.coefficients.T
-            v1 = vander[:, :u1.size] @ u1
-            v2 = vander[:, :u2.size] @ u2
-        _finite((x, v1, v2), 'the trajectory x(t) or the controls u1(t), u2(t)')
-        return x, v1, v2
+        out = np.zeros((width, self.coefficients.shape[0] + 2))
+        out[:self.coefficients.shape[1], :-2] = self.coefficients.T
+        out[:u1.size, -2] = u1
+        out[:u2.size, -1] = u2
+        out.flags.writeable = False
+        return out
 
     def at(self, t: float) -> list[float]:
         """Evaluate x(t) at one time t in plain floats (Clenshaw's recurrence).
