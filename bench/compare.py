@@ -406,7 +406,10 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         and ``max_hitch`` (medians over successes); ``ratio_gentle`` / ``ratio_minimal``
         (median baseline time / our time) and ``effort_gentle`` / ``effort_minimal``
         (median our effort / baseline effort), each over the cases where both methods
-        returned a solution, with the number of such pairs.
+        returned a solution, with the number of such pairs; ``solved_effort_gentle`` /
+        ``solved_effort_minimal`` the same effort ratio over the cases where both
+        succeeded (a baseline that misses the goal has the effort of a path that does
+        not solve the problem), with ``solved_pairs_gentle`` / ``solved_pairs_minimal``.
     """
     out: dict[str, Any] = {'cases': len({row['case'] for row in rows})}
     for method in METHODS:
@@ -427,6 +430,10 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         out[f'effort_{method}'] = _median([o['effort'] / b['effort'] for o, b in pairs
                                            if b['effort'] > 0])
         out[f'pairs_{method}'] = len(pairs)
+        solved = [(o, b) for o, b in pairs if o['success'] and b['success']]
+        out[f'solved_effort_{method}'] = _median([o['effort'] / b['effort'] for o, b in solved
+                                                  if b['effort'] > 0])
+        out[f'solved_pairs_{method}'] = len(solved)
     return out
 
 
@@ -509,6 +516,11 @@ def build_table(rows: list[dict[str, Any]], machine: dict[str, Any],
     lines.append(f'| median effort gentle/baseline | ≤ {TARGETS["effort_gentle"]:g} | '
                  f'{_fmt(everything["effort_gentle"], ".4g")} | '
                  f'{_verdict(everything["effort_gentle"], TARGETS["effort_gentle"], False)} |')
+    lines.append(f'| the same, over the {everything["solved_pairs_gentle"]} cases both solved '
+                 f'| ≤ {TARGETS["effort_gentle"]:g} | '
+                 f'{_fmt(everything["solved_effort_gentle"], ".4g")} | '
+                 f'{_verdict(everything["solved_effort_gentle"], TARGETS["effort_gentle"], False)}'
+                 ' |')
     lines.append('')
 
     # Step 2: per n over the random cases.
@@ -516,8 +528,9 @@ def build_table(rows: list[dict[str, Any]], machine: dict[str, Any],
               '| n | cases | success gentle | success minimal | success baseline '
               '| median time gentle (s) | minimal (s) | baseline (s) '
               '| time ratio base/gentle (≥ 20) | base/minimal (≥ 100) '
-              '| effort gentle/base (≤ 3) | effort minimal/base | pairs |',
-              '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+              '| effort gentle/base (≤ 3) | effort minimal/base | pairs '
+              '| effort gentle/base, both solved | pairs |',
+              '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     randoms = [row for row in rows if row['kind'] == 'random']
     groups = sorted({row['n'] for row in randoms})
     for label, group in [(str(n), [row for row in randoms if row['n'] == n]) for n in groups] \
@@ -529,10 +542,12 @@ def build_table(rows: list[dict[str, Any]], machine: dict[str, Any],
         lines.append(f'| {label} | {s["cases"]} | {success} | {times} '
                      f'| {_fmt(s["ratio_gentle"], ".4g")} | {_fmt(s["ratio_minimal"], ".4g")} '
                      f'| {_fmt(s["effort_gentle"], ".4g")} | {_fmt(s["effort_minimal"], ".4g")} '
-                     f'| {s["pairs_gentle"]}/{s["pairs_minimal"]} |')
+                     f'| {s["pairs_gentle"]}/{s["pairs_minimal"]} '
+                     f'| {_fmt(s["solved_effort_gentle"], ".4g")} | {s["solved_pairs_gentle"]} |')
     lines += ['', 'Ratios are medians of per-case ratios over the cases where both methods '
-              'returned a solution (pairs: gentle/minimal); times are medians of the repeats.',
-              '']
+              'returned a solution (pairs: gentle/minimal), the last effort ratio over the '
+              'cases where both reached the goal (final error <= 1e-6); times are medians '
+              'of the repeats.', '']
 
     # Step 3: every figure row.
     figures = [row for row in rows if row['kind'] == 'figure']

@@ -93,6 +93,21 @@ def test_summary_ratios_use_cases_where_both_returned() -> None:
     assert summary['ratio_minimal'] == pytest.approx(1000.0)
     assert summary['effort_gentle'] == pytest.approx(2.0)
     assert summary['pairs_gentle'] == 2 and summary['pairs_minimal'] == 2
+    assert summary['solved_effort_gentle'] == pytest.approx(2.0)
+    assert summary['solved_pairs_gentle'] == 2
+
+
+def test_the_solved_effort_ratio_leaves_out_a_baseline_that_missed_the_goal() -> None:
+    rows = [_fake_row('n3-00', 'random', 3, 'gentle', effort=60.0),
+            _fake_row('n3-00', 'random', 3, 'baseline', effort=10.0),
+            _fake_row('n3-01', 'random', 3, 'gentle', effort=300.0),
+            # returned, but 1e-3 from the goal: its small effort is not a solution's
+            _fake_row('n3-01', 'random', 3, 'baseline', success=False, effort=1.0)]
+    summary = compare.summarise(rows)
+    assert summary['effort_gentle'] == pytest.approx((6.0 + 300.0) / 2)
+    assert summary['pairs_gentle'] == 2
+    assert summary['solved_effort_gentle'] == pytest.approx(6.0)
+    assert summary['solved_pairs_gentle'] == 1
 
 
 def test_table_builder_on_fake_rows() -> None:
