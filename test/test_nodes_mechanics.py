@@ -162,6 +162,29 @@ def test_a_plans_messages_do_not_wait_for_the_planning_thread(harness, fake_plan
     assert (last.x, last.y) == pytest.approx(tuple(end[:2]), abs=1e-9)
 
 
+def test_a_plan_on_request_is_logged_and_reported_after_the_answer(harness, fake_planner):
+    """The ~/plan answer goes first; the log line and the status follow (messages thread)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    statuses = harness.record(DiagnosticArray, f'{harness.namespace}/status', 50)
+    node, sim = start(harness)
+    notes: list = []
+    logger = node.get_logger()
+
+    class Capture:
+        def info(self, message: str) -> None:
+            notes.append(message)
+
+        def __getattr__(self, name: str):
+            return getattr(logger, name)
+
+    node.get_logger = lambda: Capture()
+    response = harness.trigger(plan_name(harness))
+    assert response.success, response.message
+    assert wait_until(lambda: any(note.startswith('executing a 4.000 s plan (1 segments')
+                                  and note.endswith('from ~/plan') for note in notes), 5), notes
+    assert wait_until(lambda: any(msg.status[0].message == 'executing' for msg in statuses), 5)
+
+
 def cv_qos():
     """Return the planner's latched QoS of its plan messages."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy

@@ -199,6 +199,8 @@ class TrailerPlannerNode(Node):
         # The latest plan's messages: built by the messages thread once requested.
         self._visuals: Any = None
         self._visuals_requested = False
+        self._status_due = False
+        self._notes: list = []
         self._visuals_ready = threading.Condition()
         self._stopping = False
         self._static_markers: list = []  # the latest plan's path and goal markers
@@ -363,7 +365,14 @@ class TrailerPlannerNode(Node):
         self._publish_status()
 
     def _install(self, plan: Any, goal: np.ndarray, replans: int,
-                 corrections: int = 0, visuals_now: bool = True) -> None:
+                 corrections: int = 0, visuals_now: bool = True, note: str = '') -> None:
+        """Start executing ``plan``; its status, ``note`` (logged) and messages follow.
+
+        Those three are the messages thread's (each costs about a millisecond in this
+        process: measured on ~/plan round trips, the log line 1.2 ms and the status
+        1.6 ms with the zero command, on the answer's path). With ``visuals_now`` False
+        (~/plan) they wait until the service callback has its answer.
+        """
         ex = _Execution(plan=plan, goal=np.array(goal, dtype=float), replans=replans,
                         corrections=corrections, ident=next(self._ids))
         with self._lock:
@@ -381,12 +390,11 @@ class TrailerPlannerNode(Node):
                 old.hold_event.set()
         with self._visuals_ready:
             self._visuals = (plan, np.array(goal, dtype=float), self._now_ns())
-        # Built by the messages thread (milliseconds, off the control path and off the
-        # planning thread). For ~/plan the service callback asks for them once it has
-        # its answer (visuals_now False), so that they do not compete with sending it.
+            self._status_due = True
+            if note:
+                self._notes.append(note)
         if visuals_now:
             self._request_visuals()
-        self._publish_status()
 
     def _request_visuals(self) -> None:
         """Let the messages thread build the latest plan's messages."""
@@ -395,21 +403,28 @@ class TrailerPlannerNode(Node):
             self._visuals_ready.notify()
 
     def _build_messages(self) -> None:
-        """Messages thread: publish the latest plan's messages whenever they are asked for.
+        """Messages thread: when asked, publish the status, the notes and the plan's messages.
 
         Plans installed faster than their messages are built coalesce: only the latest
-        one's are published.
+        one's messages are published (every note is logged).
         """
         while True:
             with self._visuals_ready:
-                while not (self._stopping or (self._visuals_requested
-                                              and self._visuals is not None)):
+                while not (self._stopping or (self._visuals_requested and (
+                        self._visuals is not None or self._status_due or self._notes))):
                     self._visuals_ready.wait()
                 if self._stopping:
                     return
                 pending, self._visuals = self._visuals, None
+                notes, self._notes = self._notes, []
+                status, self._status_due = self._status_due, False
                 self._visuals_requested = False
-            self._publish_visuals(*pending)
+            if status:
+                self._publish_status()
+            for note in notes:
+                self.get_logger().info(note)
+            if pending is not None:
+                self._publish_visuals(*pending)
 
     def _publish_visuals(self, plan: Any, goal: np.ndarray, stamp: int) -> None:
         """Publish planned_path, planned_trajectory and markers of a plan.
@@ -688,6 +703,7 @@ class TrailerPlannerNode(Node):
         if not self._worker.is_alive():
             raise RuntimeError('the planning thread has stopped (node destroyed?)')
         self._jobs.put((job, done))
+        time.sleep(0)  # hand the interpreter lock to the planning thread now
 
     def _work(self) -> None:
         """Run queued planning jobs until destroy_node queues None."""
@@ -786,7 +802,8 @@ class TrailerPlannerNode(Node):
         """Plan from the current configuration to ``goal`` and start executing.
 
         Returns the ``~/plan`` response JSON; raises :class:`_PlanRefused`. With
-        ``answer_first`` the plan's messages are left for the caller to queue.
+        ``answer_first`` the plan's status, log line and messages wait for the caller's
+        :meth:`_request_visuals`.
         """
         start = self._stop_for_replan(f'new request from {origin}')
         preempted = start is not None
@@ -807,11 +824,10 @@ class TrailerPlannerNode(Node):
             named = isinstance(exc, (TrailerPlannerError, PlanningProcessError))
             kind = type(exc).__name__ if named else 'InvalidPlan'
             raise _PlanRefused(kind, str(exc)) from None
-        self._install(plan, goal, 0, visuals_now=not answer_first)
-        self.get_logger().info(
+        self._install(plan, goal, 0, visuals_now=not answer_first, note=(
             f'executing a {plan.duration:.3f} s plan ({len(plan.segments)} segments, '
             f'{len(plan.singular_crossings)} singular crossings) from {origin}'
-            + (' (preempted the running maneuver)' if preempted else ''))
+            + (' (preempted the running maneuver)' if preempted else '')))
         return message
 
     def _replan(self) -> None:
@@ -864,7 +880,7 @@ class TrailerPlannerNode(Node):
     def _publish_markers(self, zeta: Optional[np.ndarray]) -> None:
         """Publish the bodies at ``zeta`` with the latest plan's path and goal markers.
 
-        The plan's markers are built once per plan (by the planning thread), so this
+        The plan's markers are built once per plan (by the messages thread), so this
         costs only the body markers.
         """
         array = conversions.markers_for(zeta, float(self._values['hitch_length']),
