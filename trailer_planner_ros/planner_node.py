@@ -24,12 +24,13 @@ Threads. Every callback is short, so the node runs under a single-threaded execu
 (``~/plan``, ``goal``, replanning) runs on the node's own planning thread, one job at a
 time: ``~/plan`` is an ``async`` service callback that awaits its job, so the command
 timer, the configuration subscription, ``~/cancel`` and the wall-clock watchdog keep
-running while a plan is computed. A plan's path, trajectory and markers are built on a
-third thread, so that a planning job never waits for them (for ~/plan, once the answer
-is on its way). Status and markers go out right after a command, so that building them
-never delays the next one. The three callback groups still make the
-node safe under a multi-threaded executor. Every callback catches its exceptions: bad
-input is logged with its reason and the node keeps working.
+running while a plan is computed. A plan's path, trajectory and markers (and for
+~/plan its status and log line) go out from a third thread, so that a planning job
+never waits for them (for ~/plan, once the answer is on its way). Status and markers
+go out right after a command, so that building them never delays the next one. The
+three callback groups still make the node safe under a multi-threaded executor. Every
+callback catches its exceptions: bad input is logged with its reason and the node
+keeps working.
 """
 
 from __future__ import annotations
@@ -419,12 +420,15 @@ class TrailerPlannerNode(Node):
                 notes, self._notes = self._notes, []
                 status, self._status_due = self._status_due, False
                 self._visuals_requested = False
-            if status:
-                self._publish_status()
-            for note in notes:
-                self.get_logger().info(note)
-            if pending is not None:
-                self._publish_visuals(*pending)
+            try:
+                if status:
+                    self._publish_status()
+                for note in notes:
+                    self.get_logger().info(note)
+                if pending is not None:
+                    self._publish_visuals(*pending)
+            except Exception as exc:  # this thread must outlive any one plan's messages
+                self.get_logger().error(f'messages thread: {exc!r}')
 
     def _publish_visuals(self, plan: Any, goal: np.ndarray, stamp: int) -> None:
         """Publish planned_path, planned_trajectory and markers of a plan.
@@ -729,7 +733,7 @@ class TrailerPlannerNode(Node):
                     pass  # destroyed meanwhile
 
     def destroy_node(self) -> None:
-        """Stop the planning thread (bounded wait), then destroy the node."""
+        """Stop the planning and messages threads (bounded waits), then destroy the node."""
         self._jobs.put(None)
         with self._visuals_ready:
             self._stopping = True
