@@ -372,8 +372,8 @@ def test_candidates_are_checked_in_order_of_effort(monkeypatch, efforts, verdict
     checks = _Checks(dict(zip(names, verdicts)))
     monkeypatch.setattr(planner, '_single_segment',
                         lambda *args: [(name, f'root-{name}') for name in names])
-    monkeypatch.setattr(planner, 'unit_efforts', lambda items, length: [
-        dict(zip(names, efforts))[trajectory] for _, trajectory in items])
+    monkeypatch.setattr(planner, '_candidate_summaries', lambda chart, items, length: [
+        (1.0, 1.0, dict(zip(names, efforts))[trajectory]) for trajectory, _ in items])
     monkeypatch.setattr(planner, '_check_margin', checks.margin)
     monkeypatch.setattr(planner, '_check_gain', lambda chart, trajectory: 2.0)
     monkeypatch.setattr(planner, '_check_no_fold', lambda chart, trajectory, za: None)
@@ -383,16 +383,18 @@ def test_candidates_are_checked_in_order_of_effort(monkeypatch, efforts, verdict
     assert piece.trajectory == picked and piece.method == f'root-{picked}'
     assert checks.checked == checked
     expected = dict(zip(names, efforts))[picked] if len(efforts) > 1 else math.nan
-    assert (math.isnan(piece.unit_effort) and not math.isfinite(expected)) or \
-        piece.unit_effort == expected
+    if math.isfinite(expected):
+        assert piece.summary == (1.0, 1.0, expected)
+    else:
+        assert piece.summary is None
 
 
 def test_when_no_candidate_passes_the_first_ones_reason_is_given(monkeypatch):
     from trailer_planner_ros.core import planner
     checks = _Checks({'a': 'first reason', 'b': 'second reason'})
     monkeypatch.setattr(planner, '_single_segment', lambda *args: [('a', 'x'), ('b', 'y')])
-    monkeypatch.setattr(planner, 'unit_efforts', lambda items, length: [
-        {'a': 4.0, 'b': 1.0}[trajectory] for _, trajectory in items])
+    monkeypatch.setattr(planner, '_candidate_summaries', lambda chart, items, length: [
+        (1.0, 1.0, {'a': 4.0, 'b': 1.0}[trajectory]) for trajectory, _ in items])
     monkeypatch.setattr(planner, '_check_margin', checks.margin)
     monkeypatch.setattr(planner, '_check_no_fold', lambda chart, trajectory, za: None)
     with pytest.raises(UnreachableError, match='^first reason$'):

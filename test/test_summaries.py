@@ -11,8 +11,7 @@ from trailer_planner_ros.core.chart import psi_feedback_many
 from trailer_planner_ros.core.quadrature import PolynomialControls, kr_trajectory
 from trailer_planner_ros.core.segment import (EFFORT_NODES, EFFORT_PANELS, adaptive_rule,
                                               adaptive_rules, first_round_points,
-                                              unit_commands, unit_effort, unit_efforts,
-                                              unit_summaries)
+                                              unit_commands, unit_effort, unit_summaries)
 
 
 def _segments(n, count, seed):
@@ -62,7 +61,8 @@ def test_psi_feedback_many_refuses_mixed_patterns():
     with pytest.raises(ConfigurationError, match='one array of KR points per chart, got 1 '
                        'for 2 charts'):
         psi_feedback_many([one, one], [np.zeros((1, 5))])
-    with pytest.raises(ConfigurationError, match='one effort per segment, got 2 for 1'):
+    with pytest.raises(ConfigurationError,
+                       match='one effort and one summary per segment, got 2 and 1 for 1'):
         unit_summaries(_segments(2, 1, seed=6), 1.0, [1.0, 2.0])
 
 
@@ -153,26 +153,55 @@ def test_adaptive_rules_in_lockstep_equal_each_rule_alone():
     assert len(rounds) == max(sum(k in r for r in rounds) for k in range(4))
 
 
-def test_unit_efforts_equal_unit_effort_and_isolate_an_overflow(monkeypatch):
+def test_candidate_summaries_are_the_summaries_and_isolate_an_overflow(monkeypatch):
+    from trailer_planner_ros.core import planner
     items = _segments(2, 3, seed=4)
-    alone = [unit_effort(chart, trajectory, 1.3) for chart, trajectory in items]
-    assert unit_efforts(items, 1.3) == pytest.approx(alone, rel=1e-13)
+    chart = items[0][0]
+    # (the ranking evaluates candidates of one chart; these share its pattern)
+    candidates = [(trajectory, 'x') for _, trajectory in items]
+    alone = [unit_summaries([(chart, trajectory)], 1.3)[0] for trajectory, _ in candidates]
+    together = planner._candidate_summaries(chart, candidates, 1.3)
+    for got, want in zip(together, alone):
+        assert got == pytest.approx(want, rel=1e-13)
     # A path whose psi overflows (stand-in: its evaluation raises as psi would): inf
-    # for it, the others unchanged; or the error.
+    # for it, the others unchanged.
     import trailer_planner_ros.core.segment as segment_module
     commands_many = segment_module._commands_many
 
     def overflowing(members, grids):
-        if any(trajectory is items[1][1] for _, trajectory in members):
+        if any(trajectory is candidates[1][0] for _, trajectory in members):
             raise ConfigurationError('KR coordinates too large: psi overflows')
         return commands_many(members, grids)
 
     monkeypatch.setattr(segment_module, '_commands_many', overflowing)
-    mixed = unit_efforts(items, 1.3)
-    assert mixed[1] == math.inf
-    assert [mixed[0], mixed[2]] == pytest.approx([alone[0], alone[2]], rel=1e-13)
+    mixed = planner._candidate_summaries(chart, candidates, 1.3)
+    assert mixed[1] == (math.inf, math.inf, math.inf)
+    assert mixed[0] == pytest.approx(alone[0], rel=1e-13)
+    assert mixed[2] == pytest.approx(alone[2], rel=1e-13)
     with pytest.raises(ConfigurationError, match='psi overflows'):
-        unit_efforts(items, 1.3, overflow_raises=True)
+        unit_summaries([(chart, trajectory) for trajectory, _ in candidates], 1.3)
+
+
+def test_unit_summaries_skip_known_summaries_and_refuse_bad_lengths():
+    items = _segments(2, 3, seed=6)
+    full = unit_summaries(items, 1.0)
+    calls = []
+    import trailer_planner_ros.core.segment as segment_module
+    commands_many = segment_module._commands_many
+
+    def counted(members, grids):
+        calls.append(len(members))
+        return commands_many(members, grids)
+
+    segment_module._commands_many = counted
+    try:
+        partial = unit_summaries(items, 1.0, known=[(1.0, 2.0, 3.0), None, None])
+    finally:
+        segment_module._commands_many = commands_many
+    assert partial[0] == (1.0, 2.0, 3.0) and partial[1:] == full[1:]
+    assert calls and max(calls) <= 2  # the known one is not evaluated
+    with pytest.raises(ConfigurationError, match='one effort and one summary per segment'):
+        unit_summaries(items, 1.0, known=[None])
 
 
 def test_a_plans_effort_is_the_sum_of_its_segments():

@@ -75,7 +75,7 @@ from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
 from .route import (LineTracking, MeanHeading, SteeringLaw, car_position, drive_forward,
                     forward_motion, forward_way_points, track_line)
-from .segment import Segment, unit_commands, unit_efforts, unit_summaries
+from .segment import Segment, unit_commands, unit_summaries
 from .sensitivity import SAMPLES as GAIN_SAMPLES, closed_loop_gain
 from .solver import meeting_points, minimal_structure, project_to_endpoint, solve_minimal
 
@@ -176,7 +176,8 @@ class _Piece:
         self.method = method
         self.gain = gain  # its closed-loop gain (sensitivity.closed_loop_gain)
         self.margin = margin  # Segment.min_margin()[0] (it does not depend on time scaling)
-        self.unit_effort = math.nan  # unit_effort(...), when it was needed for a ranking
+        # unit_summaries(...) of this piece (peaks, effort), when a ranking needed it
+        self.summary: tuple[float, float, float] | None = None
 
 
 def _positive(value: float | None, name: str, unit: str, required: bool = False
@@ -381,9 +382,10 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     ``floor``, the closed-loop gain ≤ :data:`MAX_CLOSED_LOOP_GAIN`. When there are
     several candidates (a quadratic's two roots, several Newton seeds) the documented
     rule keeps the one of least effort among those that pass: the candidates are
-    ranked by effort (adaptive rule to 1e-8 relative, kept for the plan's summary; a
-    grid estimate is no use here: on 125 such pairs it was off by up to 100 times and
-    ranked 59 of them wrongly) and checked in that order until one passes. Raises
+    ranked by effort (adaptive rule to 1e-8 relative, :func:`_candidate_summaries`, kept
+    with the peaks for the plan's summary; a grid estimate is no use here: on 125 such
+    pairs it was off by up to 100 times and ranked 59 of them wrongly) and checked in
+    that order until one passes. Raises
     UnreachableError with the first candidate's reason when none passes. ``known``: see
     :func:`_single_segment`.
     """
@@ -392,12 +394,11 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     # the first (least-effort) candidate that passes them all; that candidate is the
     # least-effort one among those that pass, as if every candidate were checked.
     # Candidates whose effort cannot be computed come last, in their original order.
-    # (all candidates' efforts in lockstep rounds, one compiled pass a round; a
-    # candidate whose commands overflow somewhere along its path gets inf)
+    summaries: list = [None] * len(candidates)
     efforts = [math.nan] * len(candidates)
     if len(candidates) > 1:
-        efforts = unit_efforts([(chart, trajectory) for trajectory, _ in candidates],
-                               hitch_length)
+        summaries = _candidate_summaries(chart, candidates, hitch_length)
+        efforts = [summary[2] for summary in summaries]
     ranked = sorted((k for k in range(len(candidates)) if np.isfinite(efforts[k])),
                     key=lambda k: efforts[k])
     order = ranked + [k for k in range(len(candidates)) if k not in ranked]
@@ -413,9 +414,30 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
             reasons[k] = str(exc)
             continue
         piece = _Piece(chart, trajectory, '', method, gain, margin)
-        piece.unit_effort = efforts[k] if np.isfinite(efforts[k]) else math.nan
+        if summaries[k] is not None and all(math.isfinite(v) for v in summaries[k]):
+            piece.summary = summaries[k]
         return piece
     raise UnreachableError(reasons[min(reasons)])  # the first candidate's reason
+
+
+def _candidate_summaries(chart: Chart, candidates: list[tuple[KRTrajectory, str]],
+                         hitch_length: float) -> list[tuple[float, float, float]]:
+    """Return :func:`.segment.unit_summaries` of every candidate, evaluated together.
+
+    All candidates' peaks and efforts in lockstep rounds, one compiled pass a round; a
+    candidate whose path overflows somewhere gets (inf, inf, inf).
+    """
+    items = [(chart, trajectory) for trajectory, _ in candidates]
+    try:
+        return unit_summaries(items, hitch_length)
+    except (ConfigurationError, np.linalg.LinAlgError):
+        out = []
+        for item in items:  # one of them overflows: each on its own
+            try:
+                out.append(unit_summaries([item], hitch_length)[0])
+            except (ConfigurationError, np.linalg.LinAlgError):
+                out.append((math.inf, math.inf, math.inf))
+        return out
 
 
 def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
@@ -1131,9 +1153,10 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
 
     # Step 6: time scaling, from each segment's peak commands on the unit model. The
     # peaks and the efforts of all segments are evaluated together (one compiled pass
-    # per chart pattern and round: a route plan has tens of segments).
+    # per chart pattern and round: a route plan has tens of segments), except those
+    # already known from a ranking of candidates.
     summaries = unit_summaries([(piece.chart, piece.trajectory) for piece in pieces], length,
-                               [piece.unit_effort for piece in pieces])
+                               known=[piece.summary for piece in pieces])
     peaks = [(v1, v2) for v1, v2, _ in summaries]
     need = [max(v1 / (yaw or 1.0), v2 / (speed or 1.0)) for v1, v2 in peaks]
     need = [max(value, 1e-12) for value in need]

@@ -24,7 +24,7 @@ from .quadrature import KRTrajectory, kr_trajectory
 from .solver import TOLERANCE, project_to_endpoint
 
 __all__ = ['Segment', 'adaptive_rule', 'adaptive_rules', 'first_round_points', 'gauss_nodes',
-           'unit_commands', 'unit_effort', 'unit_efforts', 'unit_summaries',
+           'unit_commands', 'unit_effort', 'unit_summaries',
            'REANCHOR_ITERATIONS', 'REANCHOR_FALLBACK_TOLERANCE', 'REANCHOR_UNDAMPED_STEPS']
 
 #: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
@@ -262,42 +262,6 @@ def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.
                          nodes=EFFORT_NODES, first_values=first_values)[0]
 
 
-def unit_efforts(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: float = 1.0,
-                 tolerance: float = 1e-8,
-                 first_values: Sequence[np.ndarray | None] | None = None,
-                 overflow_raises: bool = False) -> list[float]:
-    """Return :func:`unit_effort` of several (chart, trajectory), in lockstep rounds.
-
-    Each round of the adaptive rule is one compiled pass per chart pattern for all the
-    segments still open (:func:`adaptive_rules`); the values equal the one-at-a-time
-    ones. ``first_values``: per segment, as in :func:`unit_effort`, or None. A segment
-    whose path overflows gets ``inf``, or with ``overflow_raises`` the
-    :class:`ConfigurationError` that :func:`unit_effort` raises.
-    """
-    members = list(items)
-    overflowed: set[int] = set()
-
-    def integrands(indices: list[int], grids: list[np.ndarray]) -> list[np.ndarray]:
-        try:
-            commands = _commands_many([members[k] for k in indices], grids)
-        except (ConfigurationError, np.linalg.LinAlgError):
-            if overflow_raises:
-                raise
-            commands = []  # one of them overflows: evaluate them one by one
-            for k, grid in zip(indices, grids):
-                try:
-                    commands.append(_commands_many([members[k]], [grid])[0])
-                except (ConfigurationError, np.linalg.LinAlgError):
-                    overflowed.add(k)
-                    commands.append((np.full(grid.shape, np.inf), np.zeros(grid.shape)))
-        return [v1 ** 2 + (hitch_length * v2) ** 2 for v1, v2 in commands]
-
-    results = adaptive_rules(integrands, len(members), tolerance, EFFORT_PANELS,
-                             EFFORT_NODES, first_values=first_values)
-    return [math.inf if k in overflowed else value
-            for k, (value, _, _) in enumerate(results)]
-
-
 def _commands_many(items: Sequence[tuple[Chart, KRTrajectory]], grids: Sequence[np.ndarray]
                    ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Return (ṽ1, ṽ2) of every item at its grid, one compiled pass per chart pattern.
@@ -322,7 +286,8 @@ def _commands_many(items: Sequence[tuple[Chart, KRTrajectory]], grids: Sequence[
 
 
 def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: float,
-                   efforts: Sequence[float] | None = None
+                   efforts: Sequence[float] | None = None,
+                   known: Sequence[tuple[float, float, float] | None] | None = None
                    ) -> list[tuple[float, float, float]]:
     """Return the peak commands and the effort of many segments, evaluated together.
 
@@ -331,9 +296,10 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
     first-round points (composite Gauss–Legendre, 768 points, largest gap 0.003) and
     the ends s = 0, 1, then refined by three zooms (by 1/16) around each maximum. Each
     round of evaluations is one compiled pass per chart pattern for all the segments
-    (:func:`.chart.psi_feedback_many`): a pass costs about 8 ms for five trailers
-    whatever its size up to a few hundred points (then about 35 µs per point), and a
-    route plan has tens of segments.
+    (:func:`.chart.psi_feedback_many`), and the zooms share their passes with the
+    efforts' adaptive rounds: a pass costs about 8 ms for five trailers whatever its
+    size up to a few hundred points (then about 35 µs per point), and a route plan has
+    tens of segments.
 
     Parameters
     ----------
@@ -344,21 +310,33 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
     efforts : sequence of float, optional
         Efforts already known, one per item (finite values are kept, non-finite ones
         computed).
+    known : sequence of (peak_v1, peak_v2, effort) or None, optional
+        Whole summaries already known, one per item (those items are not evaluated).
 
     Returns
     -------
     list of (peak_v1, peak_v2, effort)
         Unit time; peak_v2 and the effort include L.
+
+    Raises
+    ------
+    ConfigurationError
+        A segment's path overflows (ψ or the commands are not finite numbers).
     """
-    known = list(efforts) if efforts is not None else [math.nan] * len(items)
-    if len(known) != len(items):
-        raise ConfigurationError(f'unit_summaries needs one effort per segment, got '
-                                 f'{len(known)} for {len(items)}')
+    wanted = list(efforts) if efforts is not None else [math.nan] * len(items)
+    whole: list[tuple[float, float, float] | None] = (
+        list(known) if known is not None else [None] * len(items))
+    if len(wanted) != len(items) or len(whole) != len(items):
+        raise ConfigurationError(f'unit_summaries needs one effort and one summary per '
+                                 f'segment, got {len(wanted)} and {len(whole)} for '
+                                 f'{len(items)}')
+    todo = [k for k in range(len(items)) if whole[k] is None]
+    members = [items[k] for k in todo]
     first = first_round_points(EFFORT_PANELS, EFFORT_NODES)
     grid = np.concatenate([first, [0.0, 1.0]])
     # Step 1: every segment on the first-round points and the ends, in one pass each
     # pattern; the effort's first round and the peaks' starting grid.
-    values = _commands_many(items, [grid] * len(items))
+    values = _commands_many(members, [grid] * len(members))
     best_s: list[list[float]] = []
     best: list[list[float]] = []
     firsts: list = []
@@ -371,28 +349,61 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
         best_s.append(row_s)
         best.append(row)
         firsts.append(v1[:first.size] ** 2 + (hitch_length * v2[:first.size]) ** 2)
-    # Step 2: three zooms by 1/16 around each maximum, every segment's grids in one pass.
-    width = float(np.max(np.diff(np.sort(grid))))
-    for _ in range(3):
-        zooms = [[np.clip(np.linspace(c - width, c + width, 33), 0.0, 1.0) for c in row]
-                 for row in best_s]
-        values = _commands_many(items, [np.concatenate(pair) for pair in zooms])
-        for k, (w1, w2) in enumerate(values):
+    # Steps 2 and 3 together: three zooms by 1/16 around each maximum, and the adaptive
+    # rounds of the efforts not known (from the first round already evaluated), every
+    # segment's zoom and effort points of a round in one pass.
+    zoom = {'rounds': 0, 'width': float(np.max(np.diff(np.sort(grid))))}
+
+    def zoom_grids() -> list[list[np.ndarray]]:
+        width = zoom['width']
+        return [[np.clip(np.linspace(c - width, c + width, 33), 0.0, 1.0) for c in row]
+                for row in best_s]
+
+    def absorb(grids: list[list[np.ndarray]], commands: list) -> None:
+        for k, (w1, w2) in enumerate(commands):
             for column, local in enumerate((np.abs(w1[:33]), np.abs(w2[33:]))):
                 j = int(np.argmax(local))
                 if local[j] > best[k][column]:
-                    best_s[k][column] = float(zooms[k][column][j])
+                    best_s[k][column] = float(grids[k][column][j])
                     best[k][column] = float(local[j])
-        width /= 16.0
-    # Step 3: the efforts not known, from the first round already evaluated (the
-    # adaptive rule refines the segments where that round is not accurate enough, all
-    # of them in lockstep rounds).
-    unknown = [k for k in range(len(items)) if not math.isfinite(known[k])]
-    efforts = unit_efforts([items[k] for k in unknown], hitch_length,
-                           first_values=[firsts[k] for k in unknown], overflow_raises=True)
-    for k, effort in zip(unknown, efforts):
-        known[k] = effort
-    return [(best[k][0], best[k][1] * hitch_length, known[k]) for k in range(len(items))]
+        zoom['rounds'] += 1
+        zoom['width'] /= 16.0
+
+    unknown = [i for i, k in enumerate(todo) if not math.isfinite(wanted[k])]
+
+    def integrands(indices: list[int], grids: list[np.ndarray]) -> list[np.ndarray]:
+        effort_grids = dict(zip((unknown[i] for i in indices), grids))
+        zooms = zoom_grids() if zoom['rounds'] < 3 else None
+        parts = []
+        for i in range(len(members)):
+            own = [np.concatenate(zooms[i])] if zooms is not None else []
+            if i in effort_grids:
+                own.append(effort_grids[i])
+            parts.append(own)
+        rows = [i for i in range(len(members)) if parts[i]]
+        commands = _commands_many([members[i] for i in rows],
+                                  [np.concatenate(parts[i]) for i in rows])
+        by_row = dict(zip(rows, commands))
+        if zooms is not None:
+            absorb(zooms, [(by_row[i][0][:66], by_row[i][1][:66])
+                           for i in range(len(members))])
+        out = []
+        for i in (unknown[j] for j in indices):
+            skip = 66 if zooms is not None else 0
+            v1, v2 = by_row[i][0][skip:], by_row[i][1][skip:]
+            out.append(v1 ** 2 + (hitch_length * v2) ** 2)
+        return out
+
+    results = adaptive_rules(integrands, len(unknown), 1e-8, EFFORT_PANELS, EFFORT_NODES,
+                             first_values=[firsts[i] for i in unknown])
+    while zoom['rounds'] < 3:  # the zooms the efforts' rounds did not carry
+        zooms = zoom_grids()
+        absorb(zooms, _commands_many(members, [np.concatenate(pair) for pair in zooms]))
+    for i, (value, _, _) in zip(unknown, results):
+        wanted[todo[i]] = value
+    for i, k in enumerate(todo):
+        whole[k] = (best[i][0], best[i][1] * hitch_length, wanted[k])
+    return [summary for summary in whole if summary is not None]
 
 
 @dataclass(frozen=True, eq=False)
