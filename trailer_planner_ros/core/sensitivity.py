@@ -31,7 +31,6 @@ without re-anchoring.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 
 from .chart import Chart
 from .kumpera_ruiz import kappa2_factors
@@ -84,9 +83,8 @@ def segment_sensitivity(chart: Chart, trajectory: KRTrajectory, samples: int = S
         where Dψ Φ is singular (a path through a degenerate point of the chart).
     """
     s = np.linspace(0.0, 1.0, max(3, int(samples)))
-    x = trajectory(s)
+    x, _, u2 = trajectory.state_and_controls(s)
     count, dim = x.shape
-    _, u2 = trajectory.controls.evaluate(s)
     # Step 1: A(s) = u2(s) ∂κ2/∂x; each g_j is a square-free monomial, so ∂g_j/∂x_k is
     # the product of its other factors.
     a = np.zeros((count, dim, dim))
@@ -95,11 +93,14 @@ def segment_sensitivity(chart: Chart, trajectory: KRTrajectory, samples: int = S
         for k in monomial:
             others = [i for i in monomial if i != k]
             a[:, j, k] = u2 * (np.prod(x[:, others], axis=1) if others else 1.0)
-    # Step 2: Φ(s, 0) row by row from the bottom (rows below j are already known).
+    # Step 2: Φ(s, 0) row by row from the bottom (rows below j are already known), by
+    # the cumulative trapezoidal rule (scipy's cumulative_trapezoid, written out: the
+    # same operations without its per-call overhead).
     phi = np.zeros((count, dim, dim))
+    steps = np.diff(s)[:, None]
     for j in range(dim - 1, -1, -1):
         integrand = np.einsum('kc,kcm->km', a[:, j, :], phi)
-        phi[:, j, :] = cumulative_trapezoid(integrand, s, axis=0, initial=0.0)
+        phi[1:, j, :] = np.cumsum(steps * (integrand[1:] + integrand[:-1]) / 2.0, axis=0)
         phi[:, j, j] += 1.0
     # Step 3: M(s) = Dψ(x(1)) Φ(1) (Dψ(x(s)) Φ(s))⁻¹.
     jac = _psi_jacobian(chart, x)
