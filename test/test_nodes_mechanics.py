@@ -180,8 +180,8 @@ def test_a_plan_on_request_is_logged_and_reported_after_the_answer(harness, fake
     node.get_logger = lambda: Capture()
     response = harness.trigger(plan_name(harness))
     assert response.success, response.message
-    assert wait_until(lambda: any(note.startswith('executing a 4.000 s plan (1 segments')
-                                  and note.endswith('from ~/plan') for note in notes), 5), notes
+    expected = 'executing a 4.000 s plan (1 segment, 0 singular crossings) from ~/plan'
+    assert wait_until(lambda: expected in notes, 5), notes
     assert wait_until(lambda: any(msg.status[0].message == 'executing' for msg in statuses), 5)
 
 

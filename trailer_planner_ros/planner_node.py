@@ -104,6 +104,11 @@ def make_plan(*args: Any, workers: Optional[PlanningProcess] = None, **kwargs: A
     return workers.run(core.plan, *args, **kwargs)
 
 
+def _count(number: int, noun: str) -> str:
+    """Return e.g. '1 segment' or '3 segments'."""
+    return f'{number} {noun}' + ('' if number == 1 else 's')
+
+
 @dataclass
 class _Measurement:
     zeta: np.ndarray
@@ -829,8 +834,8 @@ class TrailerPlannerNode(Node):
             kind = type(exc).__name__ if named else 'InvalidPlan'
             raise _PlanRefused(kind, str(exc)) from None
         self._install(plan, goal, 0, visuals_now=not answer_first, note=(
-            f'executing a {plan.duration:.3f} s plan ({len(plan.segments)} segments, '
-            f'{len(plan.singular_crossings)} singular crossings) from {origin}'
+            f'executing a {plan.duration:.3f} s plan ({_count(len(plan.segments), "segment")}, '
+            f'{_count(len(plan.singular_crossings), "singular crossing")}) from {origin}'
             + (' (preempted the running maneuver)' if preempted else '')))
         return message
 
