@@ -182,7 +182,7 @@ def test_candidate_summaries_are_the_summaries_and_isolate_an_overflow(monkeypat
         unit_summaries([(chart, trajectory) for trajectory, _ in candidates], 1.3)
 
 
-def test_unit_summaries_skip_known_summaries_and_refuse_bad_lengths():
+def test_unit_summaries_skip_known_summaries_and_refuse_bad_lengths(monkeypatch):
     items = _segments(2, 3, seed=6)
     full = unit_summaries(items, 1.0)
     calls = []
@@ -193,11 +193,9 @@ def test_unit_summaries_skip_known_summaries_and_refuse_bad_lengths():
         calls.append(len(members))
         return commands_many(members, grids)
 
-    segment_module._commands_many = counted
-    try:
-        partial = unit_summaries(items, 1.0, known=[(1.0, 2.0, 3.0), None, None])
-    finally:
-        segment_module._commands_many = commands_many
+    monkeypatch.setattr(segment_module, '_commands_many', counted)
+    partial = unit_summaries(items, 1.0, known=[(1.0, 2.0, 3.0), None, None])
+    monkeypatch.undo()
     assert partial[0] == (1.0, 2.0, 3.0) and partial[1:] == full[1:]
     assert calls and max(calls) <= 2  # the known one is not evaluated
     with pytest.raises(ConfigurationError, match='one effort and one summary per segment'):

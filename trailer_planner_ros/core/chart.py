@@ -344,6 +344,13 @@ def _compile_psi(graph: Graph, pattern: Pattern, levels: list[tuple[int, int, in
     return compile_source('\n'.join(lines) + '\n', 'psi')
 
 
+def _float_atoms(theta: Sequence[float]) -> list[float]:
+    """Return the atoms S0, C0, s_1..s_n, c_1..c_n of one configuration's headings."""
+    hitches = [theta[i] - theta[i - 1] for i in range(1, len(theta))]
+    return ([math.sin(theta[0]), math.cos(theta[0])] + [math.sin(h) for h in hitches]
+            + [math.cos(h) for h in hitches])
+
+
 class _MathArrays:
     """numpy functions under the names the generated ψ uses."""
 
@@ -455,10 +462,7 @@ class Chart:
     def _atoms(self, z: np.ndarray) -> list:
         theta = z[..., 2:]
         if z.ndim == 1:
-            th = [float(v) for v in theta]
-            hitches = [th[i] - th[i - 1] for i in range(1, len(th))]
-            return ([math.sin(th[0]), math.cos(th[0])] + [math.sin(h) for h in hitches]
-                    + [math.cos(h) for h in hitches])
+            return _float_atoms([float(v) for v in theta])
         hitch = np.diff(theta, axis=-1)
         return ([np.sin(theta[..., 0]), np.cos(theta[..., 0])]
                 + [np.sin(hitch[..., k]) for k in range(self.trailers)]
@@ -511,18 +515,28 @@ class Chart:
     def _margins_from(self, atoms: list, values: tuple) -> np.ndarray:
         return self._margins_of_levels(atoms, values[self.trailers + 1:])
 
-    def _margins_of_levels(self, atoms: Sequence, levels: Sequence) -> np.ndarray:
-        """Margins from the atoms and the feedback levels ν_0, η_0, μ_0, …, ν_n, η_n, μ_n."""
+    def _raw_margins(self, atoms: Sequence, levels: Sequence, sign: Callable,
+                     hypot: Callable) -> list:
+        """Unsigned-sheet margins of every joint from the atoms and the feedback levels.
+
+        ``levels`` are ν_0, η_0, μ_0, …, ν_n, η_n, μ_n; ``sign`` and ``hypot`` are numpy's
+        (arrays) or plain-float ones (:meth:`_float_margins`).
+        """
         n = self.trailers
         raw = [atoms[1] if self.pattern.branch == 'tan' else atoms[0]]
         for i in range(1, n + 1):
             if self.pattern.singular[i - 1]:
                 nu, eta = levels[3 * (i - 1)], levels[3 * (i - 1) + 1]
                 den = levels[3 * i + 2]  # μ_i = s_i ν_{i−1} + c_i η_{i−1}
-                with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-                    raw.append(den * np.sign(nu) / np.hypot(nu, eta))
+                raw.append(den * sign(nu) / hypot(nu, eta))
             else:
                 raw.append(atoms[2 + n + i - 1])
+        return raw
+
+    def _margins_of_levels(self, atoms: Sequence, levels: Sequence) -> np.ndarray:
+        """Margins from the atoms and the feedback levels ν_0, η_0, μ_0, …, ν_n, η_n, μ_n."""
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+            raw = self._raw_margins(atoms, levels, np.sign, np.hypot)
         margins = np.stack(np.broadcast_arrays(*[np.asarray(r, dtype=float) for r in raw]),
                            axis=-1) * self._parity
         # A margin that cannot be computed (a lower joint already outside) counts as −1.
@@ -720,10 +734,7 @@ class Chart:
                     math.isfinite(w1) and math.isfinite(w2)) or not max(
                     abs(v) for v in z[2:]) <= MAX_MAGNITUDE:
                 raise ValueError
-            theta = z[2:]
-            hitches = [theta[i] - theta[i - 1] for i in range(1, len(theta))]
-            atoms = ([math.sin(theta[0]), math.cos(theta[0])] + [math.sin(h) for h in hitches]
-                     + [math.cos(h) for h in hitches])
+            atoms = _float_atoms(z[2:])
             values = self.functions.core(atoms)
             if not all(math.isfinite(v) for v in values):
                 raise ValueError
@@ -737,17 +748,9 @@ class Chart:
             return float(v1), float(v2)
 
     def _float_margins(self, atoms: Sequence[float], values: Sequence[float]) -> list[float]:
-        """:meth:`_margins_of_levels` of one configuration, in plain floats."""
-        n = self.trailers
-        levels = values[n + 1:]
-        raw = [atoms[1] if self.pattern.branch == 'tan' else atoms[0]]
-        for i in range(1, n + 1):
-            if self.pattern.singular[i - 1]:
-                nu, eta = levels[3 * (i - 1)], levels[3 * (i - 1) + 1]
-                sign = (nu > 0.0) - (nu < 0.0)
-                raw.append(levels[3 * i + 2] * sign / math.hypot(nu, eta))
-            else:
-                raw.append(atoms[2 + n + i - 1])
+        """:meth:`_margins_from` of one configuration, in plain floats (raises at a pole)."""
+        raw = self._raw_margins(atoms, values[self.trailers + 1:],
+                                lambda v: (v > 0.0) - (v < 0.0), math.hypot)
         return [r * (-1.0) ** m for r, m in zip(raw, self.sheets)]
 
     def psi(self, x: ArrayLike) -> np.ndarray:

@@ -285,6 +285,11 @@ def _commands_many(items: Sequence[tuple[Chart, KRTrajectory]], grids: Sequence[
     return out
 
 
+#: Points of each zoom around a peak in :func:`unit_summaries`: over ± the current width
+#: (first the grid's largest gap), a step of a sixteenth of it, the next zoom's width.
+_ZOOM_POINTS = 33
+
+
 def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: float,
                    efforts: Sequence[float] | None = None,
                    known: Sequence[tuple[float, float, float] | None] | None = None
@@ -353,15 +358,16 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
     # rounds of the efforts not known (from the first round already evaluated), every
     # segment's zoom and effort points of a round in one pass.
     zoom = {'rounds': 0, 'width': float(np.max(np.diff(np.sort(grid))))}
+    points = _ZOOM_POINTS
 
     def zoom_grids() -> list[list[np.ndarray]]:
         width = zoom['width']
-        return [[np.clip(np.linspace(c - width, c + width, 33), 0.0, 1.0) for c in row]
+        return [[np.clip(np.linspace(c - width, c + width, points), 0.0, 1.0) for c in row]
                 for row in best_s]
 
     def absorb(grids: list[list[np.ndarray]], commands: list) -> None:
         for k, (w1, w2) in enumerate(commands):
-            for column, local in enumerate((np.abs(w1[:33]), np.abs(w2[33:]))):
+            for column, local in enumerate((np.abs(w1[:points]), np.abs(w2[points:]))):
                 j = int(np.argmax(local))
                 if local[j] > best[k][column]:
                     best_s[k][column] = float(grids[k][column][j])
@@ -384,12 +390,12 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
         commands = _commands_many([members[i] for i in rows],
                                   [np.concatenate(parts[i]) for i in rows])
         by_row = dict(zip(rows, commands))
+        skip = 2 * points if zooms is not None else 0  # (each row's zoom points first)
         if zooms is not None:
-            absorb(zooms, [(by_row[i][0][:66], by_row[i][1][:66])
+            absorb(zooms, [(by_row[i][0][:skip], by_row[i][1][:skip])
                            for i in range(len(members))])
         out = []
         for i in (unknown[j] for j in indices):
-            skip = 66 if zooms is not None else 0
             v1, v2 = by_row[i][0][skip:], by_row[i][1][skip:]
             out.append(v1 ** 2 + (hitch_length * v2) ** 2)
         return out
@@ -546,6 +552,8 @@ class Segment:
 
     def local_time(self, t: ArrayLike) -> np.ndarray:
         """Return the normalised time s = (t − t_start) / duration, clipped to [0, 1]."""
+        if isinstance(t, float):  # one time (the closed loop): without numpy's overhead
+            return np.float64(min(max((t - self.t_start) / self.duration, 0.0), 1.0))
         return np.clip((np.asarray(t, dtype=float) - self.t_start) / self.duration, 0.0, 1.0)
 
     def to_physical(self, zeta_unit: np.ndarray) -> np.ndarray:
@@ -593,13 +601,9 @@ class Segment:
         ChartDomainError
             The measured configuration is outside this segment's chart.
         """
-        # One point: plain floats throughout (PolynomialControls.at, Chart.commands_at).
-        s = min(max((float(t) - self.t_start) / self.duration, 0.0), 1.0)
-        u1, u2 = self.trajectory.controls.at(s)
-        z = [float(v) for v in np.asarray(zeta, dtype=float).reshape(-1)]
-        if len(z) >= 2:
-            z[0] = (z[0] - self.origin[0]) / self.hitch_length
-            z[1] = (z[1] - self.origin[1]) / self.hitch_length
+        # One point: plain floats (PolynomialControls.at, Chart.commands_at).
+        u1, u2 = self.trajectory.controls.at(float(self.local_time(float(t))))
+        z = self.to_unit(np.asarray(zeta, dtype=float)).tolist()
         v1, v2 = self.chart.commands_at(z, u1, u2, check=check)
         return v1 / self.duration, v2 * self.hitch_length / self.duration
 
