@@ -199,13 +199,46 @@ def test_the_planner_reaches_the_goal_through_the_straightening_route(trailers, 
 
 
 @pytest.mark.parametrize('allow_fold', [False, True])
-def test_the_route_refuses_a_motion_that_folds(allow_fold):
-    # Driving forward from this three-trailer start folds joint 1 (see above).
+def test_the_route_refuses_a_motion_that_folds(allow_fold, monkeypatch):
+    # Driving forward from this three-trailer start folds joint 1 at the default gain
+    # (see above); the route is tried at that gain only.
     start = _configuration(0.0, [-2.9, -1.4, -0.7])
     goal = _configuration(0.5, [2.0, 1.5, -0.5])
-    with pytest.raises(UnreachableError, match='then the straightening route failed: driving '
-                       'forward from the start folds joint 1 .*no chart holds a fold'):
+    monkeypatch.setattr(planner_module, '_ROUTE_GAINS', (STEERING_GAIN,))
+    with pytest.raises(UnreachableError, match='then the straightening route failed with '
+                       'steering gain 5: driving forward from the start folds joint 1 .*no '
+                       'chart holds a fold'):
         plan(start, goal, mode='minimal', duration=1.0, max_charts=2, allow_fold=allow_fold)
+
+
+def test_the_route_is_tried_with_the_next_steering_gain_where_one_fails():
+    # The start above folds at the default gain; under the next gains of the list it
+    # does not, and the route reaches the goal.
+    start = _configuration(0.0, [-2.9, -1.4, -0.7])
+    goal = _configuration(0.5, [2.0, 1.5, -0.5])
+    assert forward_way_points(start, step=0.5, straight=0.05).fold_joint == 1
+    later = planner_module._ROUTE_GAINS[1:]
+    folds = [forward_way_points(start, step=0.5, straight=0.05,
+                                law=MeanHeading(gain)).fold_joint for gain in later]
+    assert None in folds
+    result = plan(start, goal, mode='minimal', duration=1.0, max_charts=2)
+    gain = later[folds.index(None)]
+    assert 'straightening route of ' in result.reason
+    assert f'steering gain {gain:g}' in result.reason
+    trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
+    assert configuration_error(trajectory.final, goal) <= 1e-7
+
+
+def test_forward_way_points_take_a_steering_law():
+    zeta = _configuration(0.2, [1.1, -0.9, 0.6])
+    default = forward_way_points(zeta)
+    assert np.array_equal(forward_way_points(zeta, law=MeanHeading()).points, default.points)
+    gentler = forward_way_points(zeta, law=MeanHeading(2.0))
+    assert gentler.straightness <= 0.05
+    # Another path: after the first step the car has turned less towards its trailers.
+    assert abs(gentler.points[1][-1] - zeta[-1]) < abs(default.points[1][-1] - zeta[-1]) - 0.01
+    with pytest.raises(ConfigurationError, match='law must be a SteeringLaw, got str'):
+        forward_way_points(zeta, law='mean heading')
 
 
 def test_plan_refuses_a_route_flag_that_is_not_a_bool():
@@ -216,8 +249,10 @@ def test_plan_refuses_a_route_flag_that_is_not_a_bool():
 def test_the_route_keeps_to_the_time_limit():
     start, goal = (np.array(v) for v in _THREE)
     began = time.perf_counter()
-    with pytest.raises(UnreachableError, match='then the straightening route failed: the '
-                       'time limit stopped the straightening route after 0 of its'):
+    with pytest.raises(UnreachableError, match='then the straightening route failed with '
+                       'steering gain 5: the time limit stopped the straightening route after '
+                       f'0 of its .*; {len(planner_module._ROUTE_GAINS) - 1} steering gains '
+                       'not tried \\(time limit\\)'):
         plan(start, goal, mode='minimal', duration=1.0, max_charts=2, time_limit=1e-3)
     assert time.perf_counter() - began < 5.0
 

@@ -73,8 +73,8 @@ from .kumpera_ruiz import u2_coordinate
 from .pattern import Pattern, validate_configuration
 from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
-from .route import (LineTracking, MeanHeading, SteeringLaw, car_position, drive_forward,
-                    forward_motion, forward_way_points, track_line)
+from .route import (STEERING_GAIN, LineTracking, MeanHeading, SteeringLaw, car_position,
+                    drive_forward, forward_motion, forward_way_points, track_line)
 from .segment import Segment, unit_commands, unit_summaries
 from .sensitivity import SAMPLES as GAIN_SAMPLES, closed_loop_gain
 from .solver import meeting_points, minimal_structure, project_to_endpoint, solve_minimal
@@ -119,6 +119,14 @@ _CHAIN_SHARE = (0.5, 0.5, 0.5, 0.5, 0.25, 0.1)
 _ROUTE_STEP = 0.5
 #: Largest hitch angle (rad) of a train the straightening route counts as straight.
 _ROUTE_STRAIGHT = 0.05
+#: Steering gains of the straightening law (:class:`.route.MeanHeading`) the route is
+#: tried with, in order, each one only after the route under the previous one failed.
+#: The 500-pair benchmark at the default gain alone left four five-trailer pairs
+#: unplanned (159, 199, 229, 289: motion pieces where the car's first swing passes
+#: ±π/2 next to a chart boundary, or a closed loop too sensitive); gain 3 planned 199,
+#: 229 and 289, gain 10 planned 159 (gains 2, 4, 6 and 8 planned none of them that 3
+#: or 10 did not).
+_ROUTE_GAINS = (STEERING_GAIN, 3.0, 10.0)
 #: Chebyshev points and degree of the fit of a forward motion's KR controls, and most
 #: Gauss–Newton steps of its correction onto the exact end point. Degrees 10, 12 and 16
 #: made the same 79 of 120 five-trailer pieces exact (before the plain Gauss–Newton
@@ -627,11 +635,21 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     except UnreachableError as exc:
         if not (route and za.size > 3):
             raise
-        try:
-            return _plan_route(za, zb, mode, hitch_length, deadline, allow_fold, str(exc))
-        except UnreachableError as route_exc:
-            raise UnreachableError(f'{exc}; then the straightening route failed: '
-                                   f'{route_exc}') from None
+        # The route under each steering gain in turn (the first one, STEERING_GAIN, is
+        # the route's default; the others drive through other configurations).
+        route_failures: list[str] = []
+        for gain in _ROUTE_GAINS:
+            if route_failures and search_clock() > deadline:
+                break
+            try:
+                return _plan_route(za, zb, mode, hitch_length, deadline, allow_fold, str(exc),
+                                   gain)
+            except UnreachableError as route_exc:
+                route_failures.append(f'with steering gain {gain:g}: {route_exc}')
+        tried = (f'; {len(_ROUTE_GAINS) - len(route_failures)} steering gains not tried '
+                 '(time limit)' if len(route_failures) < len(_ROUTE_GAINS) else '')
+        raise UnreachableError(f'{exc}; then the straightening route failed '
+                               f'{"; ".join(route_failures)}{tried}') from None
     charts = [pieces[0].chart]
     for piece in pieces[1:]:
         if piece.chart is not charts[-1]:
@@ -650,7 +668,8 @@ _RouteSpan = tuple[np.ndarray, np.ndarray, SteeringLaw | None, bool | None, floa
 
 
 def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
-                deadline: float, allow_fold: bool, why: str) -> tuple[list[_Piece], str]:
+                deadline: float, allow_fold: bool, why: str, gain: float = STEERING_GAIN
+                ) -> tuple[list[_Piece], str]:
     """Plan along the straightening route: way points on feasible forward motions.
 
     Step 1: the way points of the car driving forward (steered towards its trailers'
@@ -674,21 +693,23 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     :data:`_ROUTE_END_TOLERANCE`, one more short span from where it ends to zb is tried
     (:func:`_correcting_span`). The plan ends exactly at zb.
     """
-    ahead_a = forward_way_points(za, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
-    ahead_b = forward_way_points(zb, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT)
+    straightening = MeanHeading(gain)
+    ahead_a = forward_way_points(za, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT,
+                                 law=straightening)
+    ahead_b = forward_way_points(zb, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT,
+                                 law=straightening)
     for name, ahead in (('start', ahead_a), ('goal', ahead_b)):
         if ahead.fold_joint is not None:
             raise UnreachableError(f'driving forward from the {name} folds joint '
                                    f'{ahead.fold_joint} (its hitch angle passes +-pi), and '
                                    f'no chart holds a fold')
-    straightening = MeanHeading()
     # The spans in order: pieces of motions (a, b, law, False, d) from a to b = a driven
     # forward by d under the law, or (a, b, law, True, d) from b back to a; and the
     # joining span (a, b, None, None, 0), a chain's span.
     spans: list[_RouteSpan] = []
     spans += [(a, b, straightening, False, _ROUTE_STEP)
               for a, b in zip(ahead_a.points[:-1], ahead_a.points[1:])]
-    middle, travel = _route_middle(ahead_a.points[-1], ahead_b.points[-1])
+    middle, travel = _route_middle(ahead_a.points[-1], ahead_b.points[-1], straightening)
     spans += middle
     spans += [(a, b, straightening, True, _ROUTE_STEP)
               for a, b in zip(ahead_b.points[-2::-1], ahead_b.points[:0:-1])]
@@ -739,9 +760,10 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
             raise UnreachableError(f'the straightening route ends {miss:.3g} from the goal '
                                    f'and the span that would correct it failed: '
                                    f'{_short(failures[-1])}')
-    return pieces, (f'straightening route of {len(spans)} spans in minimal mode (forward '
-                    f'{ahead_a.distance:g} hitch lengths from the start, {travel:g} in the '
-                    f'middle, {ahead_b.distance:g} to the goal), {len(pieces)} segments, '
+    law_note = '' if gain == STEERING_GAIN else f', steering gain {gain:g}'
+    return pieces, (f'straightening route of {len(spans)} spans in minimal mode{law_note} '
+                    f'(forward {ahead_a.distance:g} hitch lengths from the start, {travel:g} '
+                    f'in the middle, {ahead_b.distance:g} to the goal), {len(pieces)} segments, '
                     f'because the chain failed: {_short(why)}')
 
 
@@ -784,7 +806,8 @@ def _route_reason(law: SteeringLaw, reverse: bool) -> str:
     return 'straightening route: the start\'s forward motion'
 
 
-def _route_middle(a: np.ndarray, b: np.ndarray) -> tuple[list[_RouteSpan], float]:
+def _route_middle(a: np.ndarray, b: np.ndarray, straightening: MeanHeading
+                  ) -> tuple[list[_RouteSpan], float]:
     """Return the middle spans of the route from the straight train a to the straight b.
 
     Step 1: the line of the goal's train: where b's car heads when driven on (b driven
@@ -804,7 +827,6 @@ def _route_middle(a: np.ndarray, b: np.ndarray) -> tuple[list[_RouteSpan], float
     lengths (0 without tracking).
     """
     n = a.size - 3
-    straightening = MeanHeading()
     # Step 1: the line.
     far = drive_forward(b, 3.0 * (n + 1), straightening)
     heading = float(far[-1])
@@ -846,8 +868,12 @@ def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: b
 
     First the motion itself made exact (:func:`_motion_piece`); where that fails, the
     span is halved at the true midpoint of the motion (not of the straight line, which
-    is no motion), at most ``splits`` times in depth; where the halves fail too, the
-    span is planned like a chain's span (minimal solve, via and meeting points).
+    is no motion), at most ``splits`` times in depth. A piece at the greatest depth whose
+    motion fails is planned like a chain's span (minimal solve, via and meeting points);
+    where that fails too, the whole span fails. (The longer spans above it were planned
+    like a chain's span too until the halves had failed: in 74 benchmark pairs that
+    rescued none of 70 such spans, at 0.7 s each for five trailers, while 2 of 16 pieces
+    at the greatest depth were rescued.)
     ``exact_end``: the span ends at the plan's goal (see :func:`_motion_piece`).
     """
     try:
@@ -862,15 +888,12 @@ def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: b
         halves = [(a, middle), (middle, b)]
         if reverse:
             halves.reverse()
-        try:
-            out: list[_Piece] = []
-            for k, (first, second) in enumerate(halves):
-                out += _plan_forward_span(first, second, 0.5 * distance, reverse, law,
-                                          splits - 1, mode, hitch_length, deadline,
-                                          allow_fold, failures, exact_end and k == 1)
-            return out
-        except UnreachableError:
-            pass
+        out: list[_Piece] = []
+        for k, (first, second) in enumerate(halves):
+            out += _plan_forward_span(first, second, 0.5 * distance, reverse, law,
+                                      splits - 1, mode, hitch_length, deadline,
+                                      allow_fold, failures, exact_end and k == 1)
+        return out
     za, zb = (b, a) if reverse else (a, b)
     return _plan_span(za, zb, mode, hitch_length, deadline, allow_fold, [1], failures)
 

@@ -293,7 +293,8 @@ def _drive_until(z0: np.ndarray, law: SteeringLaw, step: float, limit: float,
 
 
 def forward_way_points(zeta: np.ndarray, step: float = 0.5, straight: float = 0.05,
-                       max_distance: float | None = None) -> ForwardPath:
+                       max_distance: float | None = None,
+                       law: SteeringLaw | None = None) -> ForwardPath:
     """Drive forward from ``zeta``, steered, until every hitch angle is below ``straight``.
 
     Parameters
@@ -306,6 +307,8 @@ def forward_way_points(zeta: np.ndarray, step: float = 0.5, straight: float = 0.
         The train counts as straight when every |θ_i − θ_{i−1}| ≤ ``straight`` (rad, > 0).
     max_distance : float, optional
         Most travel, in hitch lengths; by default 6 (n + 1), the length of six trains.
+    law : SteeringLaw, optional
+        The steering law; by default :class:`MeanHeading` with :data:`STEERING_GAIN`.
 
     Returns
     -------
@@ -321,6 +324,8 @@ def forward_way_points(zeta: np.ndarray, step: float = 0.5, straight: float = 0.
     step = _check_positive(step, 'step', 'number of hitch lengths')
     straight = _check_positive(straight, 'straight', 'angle in rad')
     limit = _travel_limit(max_distance, 6.0 * (n + 1))
+    if law is not None and not isinstance(law, SteeringLaw):
+        raise ConfigurationError(f'law must be a SteeringLaw, got {type(law).__name__}')
 
     # Integrate forward in pieces of `step` (the car's speed is 1, so time is travel),
     # stopping once the train is straight: the hitch angles reduced to [−π, π) are all
@@ -328,7 +333,7 @@ def forward_way_points(zeta: np.ndarray, step: float = 0.5, straight: float = 0.
     def straightened(z: np.ndarray, _travelled: float) -> bool:
         return n == 0 or float(np.max(np.abs(_wrap(np.diff(z[2:]))))) <= straight
 
-    return _drive_until(z0, _STRAIGHTENING, step, limit, straightened)
+    return _drive_until(z0, _STRAIGHTENING if law is None else law, step, limit, straightened)
 
 
 def track_line(zeta: np.ndarray, law: LineTracking, step: float = 2.0,
