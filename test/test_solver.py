@@ -14,9 +14,11 @@ from trailer_planner_ros.core.errors import (ConfigurationError, PatternError, P
 from trailer_planner_ros.core.kumpera_ruiz import u2_coordinate
 from trailer_planner_ros.core.pattern import Pattern
 from trailer_planner_ros.core.quadrature import PolynomialControls, endpoint, kr_trajectory
-from trailer_planner_ros.core.solver import (KRSolution, endpoint_residual, meeting_points,
-                                             minimal_structure, project_to_endpoint,
-                                             residual_scale, reversed_controls, solve_minimal)
+from trailer_planner_ros.core import solver as solver_module
+from trailer_planner_ros.core.solver import (KRSolution, endpoint_residual, iter_meeting_points,
+                                             meeting_points, minimal_structure,
+                                             project_to_endpoint, residual_scale,
+                                             reversed_controls, solve_minimal)
 
 RS = (False, True)
 
@@ -379,3 +381,38 @@ def test_meeting_points_errors_and_limits():
     assert 1 <= len(distinct) <= 3
     for a, b in itertools.combinations(distinct, 2):
         assert np.max(np.abs(a.point - b.point)) > 1e-9
+
+
+def test_iter_meeting_points_searches_only_as_far_as_it_is_asked(monkeypatch):
+    """The lazy search: its arguments checked on the call, each point found when asked for.
+
+    The first point is the list's first point, found with fewer end-point evaluations
+    than the whole list; the floating-point error state is the caller's between points.
+    """
+    p, q = np.zeros(5), np.array([0.3, 0.2, -0.1, 1.0, 0.4])
+    with pytest.raises(ConfigurationError, match='count'):
+        iter_meeting_points(RS, p, q, count=0)   # raised before any iteration
+    with pytest.raises(ConfigurationError, match='time_limit'):
+        iter_meeting_points(RS, p, q, time_limit=-1.0)
+    calls = [0]
+    original = solver_module._levenberg_marquardt
+
+    def counted(*args, **kwargs):
+        calls[0] += 1
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(solver_module, '_levenberg_marquardt', counted)
+    every = meeting_points(RS, p, q, count=3, time_limit=30.0)
+    whole = calls[0]
+    assert len(every) >= 2
+    calls[0] = 0
+    before = np.geterr()
+    search = iter_meeting_points(RS, p, q, count=3, time_limit=30.0)
+    assert calls[0] == 0
+    first = next(search)
+    assert np.geterr() == before
+    assert 1 <= calls[0] < whole
+    np.testing.assert_array_equal(first.point, every[0].point)
+    np.testing.assert_array_equal(first.first.vector, every[0].first.vector)
+    rest = list(search)
+    assert [m.residual for m in rest] == [m.residual for m in every[1:]]

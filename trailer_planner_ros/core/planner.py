@@ -77,7 +77,8 @@ from .route import (STEERING_GAIN, LineTracking, MeanHeading, SteeringLaw, car_p
                     drive_forward, forward_motion, forward_way_points, track_line)
 from .segment import Segment, unit_commands, unit_summaries
 from .sensitivity import SAMPLES as GAIN_SAMPLES, closed_loop_gain
-from .solver import meeting_points, minimal_structure, project_to_endpoint, solve_minimal
+from .solver import (iter_meeting_points, minimal_structure, project_to_endpoint,
+                     solve_minimal)
 
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
            'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN']
@@ -499,7 +500,7 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
     flags = chart.pattern.singular
     # Two kinds of split, each half checked like any segment:
     # * fixed via points (:func:`_via_points`), tried in a fixed order;
-    # * in minimal mode, meeting points (:func:`.solver.meeting_points`): two minimal
+    # * in minimal mode, meeting points (:func:`.solver.iter_meeting_points`): two minimal
     #   segments, exact by construction (solved to a tenth of the tolerance, then
     #   checked), that reach what one segment cannot (the abnormal case, a negative
     #   discriminant, a system without real solutions).
@@ -519,7 +520,7 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
             for w in _via_points(flags, p, q):
                 yield 'via', w, (), ()
         if mode == 'minimal' and search_clock() <= deadline:
-            for meeting in meeting_points(flags, p, q, time_limit=max(1e-3, min(
+            for meeting in iter_meeting_points(flags, p, q, time_limit=max(1e-3, min(
                     1.0, deadline - search_clock()))):
                 yield 'meeting', meeting.point, (meeting.first,), (meeting.second,)
 

@@ -69,6 +69,7 @@ __all__ = [
     'solve_minimal',
     'MeetingPoint',
     'meeting_points',
+    'iter_meeting_points',
     'reversed_controls',
     'project_to_endpoint',
 ]
@@ -670,6 +671,20 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
                    ) -> list[MeetingPoint]:
     """Split p → q into two exact minimal segments that meet at an intermediate point.
 
+    The list of :func:`iter_meeting_points` (same parameters, same points in the same
+    order).
+    """
+    return list(iter_meeting_points(singular, p, q, count=count, attempts=attempts,
+                                    max_iterations=max_iterations, tolerance=tolerance,
+                                    time_limit=time_limit))
+
+
+def iter_meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
+                        count: int = 4, attempts: int = 12, max_iterations: int = 120,
+                        tolerance: float = TOLERANCE, time_limit: float = 0.5
+                        ) -> Iterator[MeetingPoint]:
+    """Split p → q into two exact minimal segments that meet at an intermediate point.
+
     Unknowns: minimal controls (a, b) from p and (a', b') from q, 2(n + 3) coefficients;
     equations: the N end points agree, x(1; p, a, b) = x(1; q, a', b'). The
     Levenberg–Marquardt-damped minimum-norm Gauss–Newton of :func:`project_to_endpoint`
@@ -693,17 +708,20 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     tolerance : float
         Accepted relative residual of each segment.
     time_limit : float
-        Wall-time budget in s.
+        Wall-time budget in s of the search itself: the time the caller spends between
+        two points does not count.
 
     Returns
     -------
-    list of MeetingPoint
-        Possibly empty; in the order of the seeds that found them.
+    iterator of MeetingPoint
+        Possibly empty; in the order of the seeds that found them. The parameters are
+        checked on the call; each point is searched for when the next one is asked for,
+        so a caller that stops at the first point that suits it pays for no others.
 
     Raises
     ------
     PatternError, ConfigurationError
-        Malformed pattern, points or parameters.
+        Malformed pattern, points or parameters (on the call).
     """
     flags = normalize_singular(singular)
     start = validate_point(p, flags, 'p')
@@ -712,7 +730,18 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     attempts = _check_positive_int(attempts, 'attempts')
     max_iterations = _check_positive_int(max_iterations, 'max_iterations')
     tolerance = _check_positive_float(tolerance, 'tolerance', finite=True)
-    deadline = search_clock() + _check_positive_float(time_limit, 'time_limit', finite=True)
+    budget = _check_positive_float(time_limit, 'time_limit', finite=True)
+    return _meeting_search(flags, start, goal, count, attempts, max_iterations, tolerance,
+                           budget)
+
+
+def _meeting_search(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray, count: int,
+                    attempts: int, max_iterations: int, tolerance: float, budget: float
+                    ) -> Iterator[MeetingPoint]:
+    """Search of :func:`iter_meeting_points` on validated inputs (a generator)."""
+    # The budget counts the search's own time: the clock restarts at every resumption.
+    resumed = search_clock()
+    deadline = resumed + budget
     n = len(flags)
     m = n + 3  # coefficients of one minimal control: u1 (n + 2) and b0
     emap = endpoint_map(flags, n + 1, 0)
@@ -743,39 +772,52 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     root_w[[m - 1, 2 * m - 1]] = 10.0
     rng = np.random.default_rng(_MEETING_SEED)
     found: list[MeetingPoint] = []
-    with np.errstate(all='ignore'):
-        for k in range(attempts):
-            if search_clock() > deadline or len(found) >= count:
-                break
-            offset = offsets[(k // 2) % len(offsets)] * unit
-            b, b_goal = half + offset, -half + offset
-            v = rng.standard_normal(2 * m) * (0.0, 0.5)[k % 2]
-            if min(abs(b), abs(b_goal)) < 0.25 * unit:
-                continue
-            v[m - 1] = b          # x_j* goes from p_j* to the meeting point
-            v[2 * m - 1] = b_goal  # and from q_j* to the meeting point
-            # (A tenth of the tolerance: the second segment's end point is recomputed
-            # from w, which adds its own rounding.)
-            v, norm = _levenberg_marquardt(evaluate, v, root_w, max_iterations,
-                                           0.1 * tolerance * scale, deadline)
-            if not norm <= 0.1 * tolerance * scale or not np.all(np.isfinite(v)):
-                continue
-            if min(abs(v[m - 1]), abs(v[2 * m - 1])) <= abnormal:
-                continue  # a half drifted into the abnormal case
-            first = PolynomialControls(v[:m - 1], v[m - 1:m])
-            second = reversed_controls(PolynomialControls(v[m:2 * m - 1], v[2 * m - 1:]))
-            # w is the end point of the first segment by definition; the second must
-            # bring it to q (exact in exact arithmetic, checked in floating point).
-            w = emap.endpoint(start, first.u1, first.u2)
-            residual = (float(np.max(np.abs(emap.endpoint(w, second.u1, second.u2) - goal)))
-                        / residual_scale(w, goal))
-            if not (np.all(np.isfinite(w)) and residual <= tolerance):
-                continue
-            if any(np.max(np.abs(w - other.point)) <= 1e-9 * residual_scale(w, other.point)
-                   for other in found):
-                continue
-            found.append(MeetingPoint(w, first, second, residual))
-    return found
+
+    def attempt(k: int) -> MeetingPoint | None:
+        # One seed: its meeting point, or None.
+        offset = offsets[(k // 2) % len(offsets)] * unit
+        b, b_goal = half + offset, -half + offset
+        v = rng.standard_normal(2 * m) * (0.0, 0.5)[k % 2]
+        if min(abs(b), abs(b_goal)) < 0.25 * unit:
+            return None
+        v[m - 1] = b          # x_j* goes from p_j* to the meeting point
+        v[2 * m - 1] = b_goal  # and from q_j* to the meeting point
+        # (A tenth of the tolerance: the second segment's end point is recomputed from
+        # w, which adds its own rounding.)
+        v, norm = _levenberg_marquardt(evaluate, v, root_w, max_iterations,
+                                       0.1 * tolerance * scale, deadline)
+        if not norm <= 0.1 * tolerance * scale or not np.all(np.isfinite(v)):
+            return None
+        if min(abs(v[m - 1]), abs(v[2 * m - 1])) <= abnormal:
+            return None  # a half drifted into the abnormal case
+        first = PolynomialControls(v[:m - 1], v[m - 1:m])
+        second = reversed_controls(PolynomialControls(v[m:2 * m - 1], v[2 * m - 1:]))
+        # w is the end point of the first segment by definition; the second must bring
+        # it to q (exact in exact arithmetic, checked in floating point).
+        w = emap.endpoint(start, first.u1, first.u2)
+        residual = (float(np.max(np.abs(emap.endpoint(w, second.u1, second.u2) - goal)))
+                    / residual_scale(w, goal))
+        if not (np.all(np.isfinite(w)) and residual <= tolerance):
+            return None
+        if any(np.max(np.abs(w - other.point)) <= 1e-9 * residual_scale(w, other.point)
+               for other in found):
+            return None
+        return MeetingPoint(w, first, second, residual)
+
+    for k in range(attempts):
+        if search_clock() > deadline or len(found) >= count:
+            break
+        # (The floating-point state is only changed around the attempt: a generator
+        # must not yield inside np.errstate, which would leak into the caller.)
+        with np.errstate(all='ignore'):
+            point = attempt(k)
+        if point is None:
+            continue
+        found.append(point)
+        budget -= search_clock() - resumed
+        yield point
+        resumed = search_clock()
+        deadline = resumed + budget
 
 
 # ---------------------------------------------------------------------------
