@@ -8,9 +8,9 @@ from scipy.integrate import solve_ivp
 
 from trailer_planner_ros.core.errors import ConfigurationError, PatternError
 from trailer_planner_ros.core.kumpera_ruiz import kr_velocity, time_degrees
-from trailer_planner_ros.core.quadrature import (PolynomialControls, endpoint, endpoint_jacobian,
-                                                 endpoint_map, kr_trajectory,
-                                                 trajectory_jacobian)
+from trailer_planner_ros.core.quadrature import (NODE_LIMIT, PolynomialControls, _NodeTables,
+                                                 endpoint, endpoint_jacobian, endpoint_map,
+                                                 kr_trajectory, trajectory_jacobian)
 
 
 def random_case(seed: int, n: int):
@@ -214,3 +214,59 @@ def test_trajectory_does_not_freeze_caller_arrays():
     traj = kr_trajectory((False, True), p, PolynomialControls([1.0], [1.0]))
     p[0] = 3.0
     assert traj.start[0] == 0.0 and not traj.start.flags.writeable
+
+
+@pytest.mark.parametrize('count', [2, 3, 8, 33, 274])
+def test_node_tables_integrate_exactly_at_chebyshev_points(count):
+    """Values times the quadrature matrix are the values of the integral from t = 0."""
+    rng = np.random.default_rng(count)
+    tables = _NodeTables(count, 3, 1)
+    t = 0.5 + 0.5 * np.cos(np.pi * np.arange(count) / (count - 1))
+    coef = rng.normal(size=max(count - 1, 1))   # degree below K - 1
+    values = np.polynomial.chebyshev.chebval(2 * t - 1, coef)
+    integral = np.polynomial.chebyshev.chebint(coef, lbnd=-1.0, scl=0.5)
+    exact = np.polynomial.chebyshev.chebval(2 * t - 1, integral)
+    np.testing.assert_allclose(values @ tables.quadrature, exact, rtol=0,
+                               atol=1e-14 * count * np.max(np.abs(coef)))
+    # The controls' rows: T*_i and its integral from 0, at the points.
+    for i in range(4):
+        unit = np.eye(4)[i]
+        np.testing.assert_allclose(tables.u1_integral[i], np.polynomial.chebyshev.chebval(
+            2 * t - 1, np.polynomial.chebyshev.chebint(unit, lbnd=-1.0, scl=0.5)),
+            rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tables.u2_values[1], 2 * t - 1, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize('seed,n', CASES + [(7, 5)])
+@pytest.mark.parametrize('mode', [0, 1, 2])
+def test_values_at_chebyshev_points_are_the_coefficient_form_evaluated(seed, n, mode):
+    """propagate_at_nodes holds the same polynomials and derivatives as propagate."""
+    flags, p, controls = random_case(seed, n)
+    if seed == 7:   # a large map: every joint singular, degrees 12
+        flags = (True,) * n
+        controls = PolynomialControls(0.1 * np.ones(13), 0.1 * np.ones(13))
+    emap = endpoint_map(flags, *controls.degrees)
+    count = max(emap.degrees) + 1
+    s = np.cos(np.pi * np.arange(count) / (count - 1))
+    nodes = emap.propagate_at_nodes(p, controls.u1, controls.u2, mode)
+    for coefficients, values in zip(emap.propagate(p, controls.u1, controls.u2, mode), nodes):
+        expected = np.polynomial.chebyshev.chebval(s, coefficients.T)
+        assert values.shape == expected.shape
+        scale = max(1.0, float(np.max(np.abs(expected))))
+        np.testing.assert_allclose(values, expected, rtol=0, atol=1e-13 * scale)
+
+
+@pytest.mark.parametrize('flags, degrees', [((True, False), (3, 0)), ((True,) * 5, (12, 12))])
+def test_endpoint_jacobian_is_the_same_in_either_form(flags, degrees):
+    """Below NODE_LIMIT points in values, above in coefficients: the same x(1) and J."""
+    emap = endpoint_map(flags, *degrees)
+    assert (max(emap.degrees) < NODE_LIMIT) == (degrees == (3, 0))
+    rng = np.random.default_rng(3)
+    p = rng.normal(size=len(flags) + 3)
+    c1, c2 = 0.2 * rng.normal(size=degrees[0] + 1), 0.2 * rng.normal(size=degrees[1] + 1)
+    x1, jac = emap.endpoint_jacobian(p, c1, c2, 2)
+    sums = np.array([x.sum(axis=1) for x in emap.propagate(p, c1, c2, 2)])
+    scale = max(1.0, float(np.max(np.abs(sums))))
+    np.testing.assert_allclose(x1, sums[:, 0], rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(jac, sums[:, 1:], rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(emap.endpoint(p, c1, c2), sums[:, 0], rtol=0, atol=1e-13 * scale)

@@ -15,6 +15,11 @@ integrals and the solver's linear algebra are well conditioned. T*_k(1) = 1, so
 x(1) is the sum of the coefficients. :meth:`PolynomialControls.from_monomial`
 converts the paper's monomial controls (matlab-controls).
 
+The solver's end points and Jacobians are computed in an equivalent form, by the
+values of the same polynomials at Chebyshev–Lobatto points
+(:meth:`EndpointMap.propagate_at_nodes`): products there are products of values, and
+each quadrature is one fixed matrix.
+
 Derivatives
 -----------
 The Jacobian of x(1) (or of x(t_k)) with respect to the stacked coefficient vector
@@ -336,6 +341,52 @@ def _stacked_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # Precomputed structure per (pattern, degrees)
 # ---------------------------------------------------------------------------
 
+#: Most Chebyshev points of :meth:`EndpointMap.propagate_at_nodes` in
+#: :meth:`EndpointMap.endpoint_jacobian`: its quadratures are dense (K, K) products, so
+#: with derivative rows it is the slower form from about K = 170 on (measured: 1.6 to
+#: 1.8 times faster up to K = 70, even at K = 170, 1.2 times slower at K = 274); values
+#: alone (:meth:`EndpointMap.endpoint`) are faster at every K (2 to 4 times).
+NODE_LIMIT = 128
+
+
+class _NodeTables:
+    """Matrices of the values form of the quadratures, for K Chebyshev–Lobatto points.
+
+    With s_k = cos(π k / (K − 1)) and A[k, i] = T_i(s_k), values v = A c; the inverse
+    is the discrete cosine transform A⁻¹ = 2 / (K − 1) · diag(1 / γ) Aᵀ diag(w), with
+    w and γ equal to ½ and 2 at the first and last index and 1 elsewhere. A row of
+    values times ``quadrature`` = A⁻ᵀ · I · Aᵀ (I the first K columns of the
+    integration matrix) is the row of values of ∫_0^t: exact for polynomials of degree
+    below K − 1, whose integral has degree below K.
+
+    Attributes
+    ----------
+    count : int
+        K.
+    quadrature : numpy.ndarray, shape (K, K)
+    u1_integral : numpy.ndarray, shape (d1 + 1, K)
+        Row i: the values of ∫_0^t T*_i (coefficient row of u1 → values of x_N − p_N).
+    u2_values : numpy.ndarray, shape (d2 + 1, K)
+        Row i: the values of T*_i.
+    """
+
+    def __init__(self, count: int, u1_degree: int, u2_degree: int) -> None:
+        points = np.cos(np.pi * np.arange(count) / (count - 1))
+        vander = cheb.chebvander(points, count - 1)                 # A, (K, K)
+        w = np.ones(count)
+        w[[0, -1]] = 0.5
+        inverse = (2.0 / (count - 1)) * (vander * w[:, None]).T     # diag(1/γ) Aᵀ diag(w)
+        inverse[[0, -1]] *= 0.5
+        integral = _integration_matrix(count)[:, :count]            # (K, K + 1) → K cols
+        self.count = count
+        self.quadrature = inverse.T @ integral @ vander.T
+        self.u1_integral = (_integration_matrix(u1_degree + 1)
+                            @ cheb.chebvander(points, u1_degree + 1).T)
+        self.u2_values = cheb.chebvander(points, u2_degree).T.copy()
+        for matrix in (self.quadrature, self.u1_integral, self.u2_values):
+            matrix.flags.writeable = False
+
+
 class EndpointMap:
     """Exact map from (p, control coefficients) to x(t) for one pattern and degrees.
 
@@ -385,6 +436,12 @@ class EndpointMap:
         _integration_matrix(u1_degree + 1)
         for j in range(self.dimension - 1):
             _integration_matrix(self.degrees[j])
+        self._nodes: _NodeTables | None = None
+
+    def _node_tables(self) -> '_NodeTables':
+        if self._nodes is None:
+            self._nodes = _NodeTables(max(self.degrees) + 1, self.u1_degree, self.u2_degree)
+        return self._nodes
 
     # -- core propagation ---------------------------------------------------
 
@@ -442,23 +499,82 @@ class EndpointMap:
             xs[j] = xj
         return xs
 
+    def propagate_at_nodes(self, p: np.ndarray, c1: np.ndarray, c2: np.ndarray,
+                           mode: int = 0) -> list[np.ndarray]:
+        """Integrate the system as :meth:`propagate`, in values at Chebyshev points.
+
+        The same polynomials, each held by its values at the K = max deg x_j + 1
+        Chebyshev–Lobatto points t_k = (1 + cos(π k / (K − 1))) / 2 (t_0 = 1), which
+        determine every x_j and every integrand exactly (their degrees are below K):
+        a product is then a product of values (Leibniz rule for the derivative rows)
+        and a quadrature one matrix product (:class:`_NodeTables`). Fewer and
+        cheaper array operations than the coefficient form; the results agree with it
+        to rounding (relative 1e-16 to 1e-14, measured up to K = 274).
+
+        Returns
+        -------
+        list of numpy.ndarray, length N
+            Entry j has shape (1 + m, K): row 0 the values of x_j at the points, rows
+            1.. their derivatives (m as in :meth:`propagate`).
+        """
+        tables = self._node_tables()
+        m1 = c1.size if mode else 0
+        m2 = c2.size if mode == 2 else 0
+        rows = 1 + m1 + m2
+        # Step 1: x_N = p_N + ∫_0^t u1, linear in c1: its values and derivative rows.
+        last = np.zeros((rows, tables.count))
+        last[0] = c1 @ tables.u1_integral
+        last[0] += p[-1]
+        if m1:
+            last[1:1 + m1] = tables.u1_integral
+        u2 = np.zeros((rows, tables.count))
+        u2[0] = c2 @ tables.u2_values
+        if m2:
+            u2[1 + m1:] = tables.u2_values
+        xs: list[np.ndarray] = [None] * self.dimension   # type: ignore[list-item]
+        xs[-1] = last
+        # Step 2: x_j = p_j + ∫_0^t u2 ∏ x_i, products of values, as in propagate.
+        prods: list[np.ndarray] = [None] * self._slot_count   # type: ignore[list-item]
+        prods[0] = u2
+        quadrature = tables.quadrature
+        pi = 0
+        for j, slot in self._quadratures:
+            while pi < len(self._products) and self._products[pi][0] <= slot:
+                dest, src, factor = self._products[pi]
+                a, b = prods[src], xs[factor]
+                out = a * b[0]
+                if rows > 1:
+                    out[1:] += a[0] * b[1:]
+                prods[dest] = out
+                pi += 1
+            xj = prods[slot] @ quadrature
+            xj[0] += p[j]
+            xs[j] = xj
+        return xs
+
     # -- convenience --------------------------------------------------------
 
     def endpoint(self, p: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
-        """Return x(1), shape (N,) (T_k(1) = 1: the sums of the coefficients)."""
-        xs = self.propagate(p, c1, c2, 0)
-        return np.array([x[0].sum() for x in xs])
+        """Return x(1), shape (N,): the values at the point t_0 = 1."""
+        xs = self.propagate_at_nodes(p, c1, c2, 0)
+        return np.array([x[0, 0] for x in xs])
 
     def endpoint_jacobian(self, p: np.ndarray, c1: np.ndarray, c2: np.ndarray,
                           mode: int = 2) -> tuple[np.ndarray, np.ndarray]:
         """Return x(1), shape (N,), and its Jacobian, shape (N, m).
 
         ``mode`` 1 differentiates with respect to c1 only (m = d1 + 1), 2 with respect
-        to [c1, c2] (m = d1 + d2 + 2).
+        to [c1, c2] (m = d1 + d2 + 2). In values at Chebyshev points
+        (:meth:`propagate_at_nodes`) up to :data:`NODE_LIMIT` points, where that is the
+        faster form; above, in coefficients (T_k(1) = 1: x(1) is their sum).
         """
-        xs = self.propagate(p, c1, c2, mode)
-        sums = np.array([x.sum(axis=1) for x in xs])
-        return sums[:, 0], sums[:, 1:]
+        if max(self.degrees) < NODE_LIMIT:
+            xs = self.propagate_at_nodes(p, c1, c2, mode)
+            ends = np.array([x[:, 0] for x in xs])
+        else:
+            xs = self.propagate(p, c1, c2, mode)
+            ends = np.array([x.sum(axis=1) for x in xs])
+        return ends[:, 0], ends[:, 1:]
 
     def coefficients(self, p: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
         """Return the Chebyshev coefficients of x(t), zero-padded, shape (N, L)."""
