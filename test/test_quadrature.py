@@ -8,9 +8,10 @@ from scipy.integrate import solve_ivp
 
 from trailer_planner_ros.core.errors import ConfigurationError, PatternError
 from trailer_planner_ros.core.kumpera_ruiz import kr_velocity, time_degrees
-from trailer_planner_ros.core.quadrature import (NODE_LIMIT, PolynomialControls, _NodeTables,
-                                                 endpoint, endpoint_jacobian, endpoint_map,
-                                                 kr_trajectory, trajectory_jacobian)
+from trailer_planner_ros.core.quadrature import (NODE_LIMIT, VALUE_NODE_LIMIT, PolynomialControls,
+                                                 _NodeTables, endpoint, endpoint_jacobian,
+                                                 endpoint_map, kr_trajectory,
+                                                 trajectory_jacobian)
 
 
 def random_case(seed: int, n: int):
@@ -256,17 +257,28 @@ def test_values_at_chebyshev_points_are_the_coefficient_form_evaluated(seed, n, 
         np.testing.assert_allclose(values, expected, rtol=0, atol=1e-13 * scale)
 
 
-@pytest.mark.parametrize('flags, degrees', [((True, False), (3, 0)), ((True,) * 5, (12, 12))])
+@pytest.mark.parametrize('flags, degrees', [((True, False), (3, 0)),
+                                            ((True,) * 5, (12, 12)), ((True,) * 5, (20, 20))])
 def test_endpoint_jacobian_is_the_same_in_either_form(flags, degrees):
-    """Below NODE_LIMIT points in values, above in coefficients: the same x(1) and J."""
+    """Whichever form endpoint and endpoint_jacobian use, both forms give x(1) and J.
+
+    Values at Chebyshev points below NODE_LIMIT (Jacobians) and VALUE_NODE_LIMIT (end
+    points), coefficients above; each result is compared with both forms computed
+    explicitly, so one comparison is always against the other form.
+    """
     emap = endpoint_map(flags, *degrees)
-    assert (max(emap.degrees) < NODE_LIMIT) == (degrees == (3, 0))
+    count = max(emap.degrees) + 1
+    assert (count <= NODE_LIMIT) == (degrees == (3, 0))
+    assert (count > VALUE_NODE_LIMIT) == (degrees == (20, 20))
     rng = np.random.default_rng(3)
     p = rng.normal(size=len(flags) + 3)
     c1, c2 = 0.2 * rng.normal(size=degrees[0] + 1), 0.2 * rng.normal(size=degrees[1] + 1)
     x1, jac = emap.endpoint_jacobian(p, c1, c2, 2)
     sums = np.array([x.sum(axis=1) for x in emap.propagate(p, c1, c2, 2)])
+    at_one = np.array([x[:, 0] for x in emap.propagate_at_nodes(p, c1, c2, 2)])
     scale = max(1.0, float(np.max(np.abs(sums))))
-    np.testing.assert_allclose(x1, sums[:, 0], rtol=0, atol=1e-13 * scale)
-    np.testing.assert_allclose(jac, sums[:, 1:], rtol=0, atol=1e-13 * scale)
-    np.testing.assert_allclose(emap.endpoint(p, c1, c2), sums[:, 0], rtol=0, atol=1e-13 * scale)
+    for reference in (sums, at_one):
+        np.testing.assert_allclose(x1, reference[:, 0], rtol=0, atol=1e-13 * scale)
+        np.testing.assert_allclose(jac, reference[:, 1:], rtol=0, atol=1e-13 * scale)
+        np.testing.assert_allclose(emap.endpoint(p, c1, c2), reference[:, 0], rtol=0,
+                                   atol=1e-13 * scale)

@@ -125,8 +125,9 @@ _ROUTE_STRAIGHT = 0.05
 #: The 500-pair benchmark at the default gain alone left four five-trailer pairs
 #: unplanned (159, 199, 229, 289: motion pieces where the car's first swing passes
 #: ±π/2 next to a chart boundary, or a closed loop too sensitive); gain 3 planned 199,
-#: 229 and 289, gain 10 planned 159 (gains 2, 4, 6 and 8 planned none of them that 3
-#: or 10 did not).
+#: 229 and 289, gain 10 planned 159 (gain 8 planned only 229; on 159, gains 2, 4 and 6
+#: failed too). A gain is only tried where the route under the ones before it failed,
+#: so the plans the default gain finds are unchanged.
 _ROUTE_GAINS = (STEERING_GAIN, 3.0, 10.0)
 #: Chebyshev points and degree of the fit of a forward motion's KR controls, and most
 #: Gauss–Newton steps of its correction onto the exact end point. Degrees 10, 12 and 16
@@ -523,6 +524,8 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
             for meeting in iter_meeting_points(flags, p, q, time_limit=max(1e-3, min(
                     1.0, deadline - search_clock()))):
                 yield 'meeting', meeting.point, (meeting.first,), (meeting.second,)
+                if search_clock() > deadline:
+                    return  # not even the search for the next point
 
     halves: list[str] = []  # why each tried split failed
     tried = {'via': 0, 'meeting': 0}
@@ -623,7 +626,8 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     only the failing halves are split again (at most ``max_pieces`` spans in all).
     When that fails and ``route`` is set, the straightening route (:func:`_plan_route`)
     is tried: the chain gets its share of the time left (:data:`_CHAIN_SHARE`), the route
-    the rest.
+    the rest, under each steering gain of :data:`_ROUTE_GAINS` in turn until one plans
+    (a gain is not tried once the time limit has passed).
     """
     budget = [max_pieces]
     failures: list[str] = []
@@ -650,7 +654,7 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
         tried = (f'; {len(_ROUTE_GAINS) - len(route_failures)} steering gains not tried '
                  '(time limit)' if len(route_failures) < len(_ROUTE_GAINS) else '')
         raise UnreachableError(f'{exc}; then the straightening route failed '
-                               f'{"; ".join(route_failures)}{tried}') from None
+                               f'{"; then ".join(route_failures)}{tried}') from None
     charts = [pieces[0].chart]
     for piece in pieces[1:]:
         if piece.chart is not charts[-1]:
@@ -674,7 +678,7 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     """Plan along the straightening route: way points on feasible forward motions.
 
     Step 1: the way points of the car driving forward (steered towards its trailers'
-    mean heading, :func:`.route.forward_curvature`) from za, and from zb, every
+    mean heading, :class:`.route.MeanHeading` with ``gain``) from za, and from zb, every
     :data:`_ROUTE_STEP` of travel until each train is straight
     (:func:`.route.forward_way_points`). A motion that folds a hitch (through ±π) is
     refused: no chart holds a fold, so no span could follow it.
@@ -693,6 +697,10 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     (:func:`_motion_piece`); where it still misses by more than
     :data:`_ROUTE_END_TOLERANCE`, one more short span from where it ends to zb is tried
     (:func:`_correcting_span`). The plan ends exactly at zb.
+
+    ``gain`` is the steering law's (:class:`.route.MeanHeading`), for the forward
+    motions of both ends and the goal's line; the plan's reason names it where it is not
+    the default :data:`.route.STEERING_GAIN`.
     """
     straightening = MeanHeading(gain)
     ahead_a = forward_way_points(za, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT,
@@ -824,8 +832,9 @@ def _route_middle(a: np.ndarray, b: np.ndarray, straightening: MeanHeading
     1e-2 off the line). Where a does not get onto the line (a fold, the travel limit),
     the middle is one span from a to b.
 
-    Returns the spans (as in :func:`_plan_route`) and the middle's travel in hitch
-    lengths (0 without tracking).
+    ``straightening`` is the route's steering law (Step 1 and Step 3). Returns the
+    spans (as in :func:`_plan_route`) and the middle's travel in hitch lengths (0
+    without tracking).
     """
     n = a.size - 3
     # Step 1: the line.

@@ -15,8 +15,9 @@ integrals and the solver's linear algebra are well conditioned. T*_k(1) = 1, so
 x(1) is the sum of the coefficients. :meth:`PolynomialControls.from_monomial`
 converts the paper's monomial controls (matlab-controls).
 
-The solver's end points and Jacobians are computed in an equivalent form, by the
-values of the same polynomials at Chebyshev–Lobatto points
+The solver's end points, and their Jacobians up to :data:`NODE_LIMIT` points, are
+computed in an equivalent form, by the values of the same polynomials at
+Chebyshev–Lobatto points
 (:meth:`EndpointMap.propagate_at_nodes`): products there are products of values, and
 each quadrature is one fixed matrix.
 
@@ -344,9 +345,13 @@ def _stacked_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 #: Most Chebyshev points of :meth:`EndpointMap.propagate_at_nodes` in
 #: :meth:`EndpointMap.endpoint_jacobian`: its quadratures are dense (K, K) products, so
 #: with derivative rows it is the slower form from about K = 170 on (measured: 1.6 to
-#: 1.8 times faster up to K = 70, even at K = 170, 1.2 times slower at K = 274); values
-#: alone (:meth:`EndpointMap.endpoint`) are faster at every K (2 to 4 times).
+#: 1.8 times faster up to K = 70, as fast at K = 170, 1.2 times slower at K = 274).
 NODE_LIMIT = 128
+#: Most Chebyshev points of the values form in :meth:`EndpointMap.endpoint` (values
+#: alone, no derivative rows: measured 1.2 to 4 times faster than the coefficient form
+#: from K = 6 to K = 274). Above it the coefficient form, which keeps no (K, K) table
+#: (1.2 MB at this limit, per cached map).
+VALUE_NODE_LIMIT = 384
 
 
 class _NodeTables:
@@ -555,9 +560,16 @@ class EndpointMap:
     # -- convenience --------------------------------------------------------
 
     def endpoint(self, p: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
-        """Return x(1), shape (N,): the values at the point t_0 = 1."""
-        xs = self.propagate_at_nodes(p, c1, c2, 0)
-        return np.array([x[0, 0] for x in xs])
+        """Return x(1), shape (N,).
+
+        Up to :data:`VALUE_NODE_LIMIT` points the values at the point t_0 = 1
+        (:meth:`propagate_at_nodes`), above the sums of the coefficients (T_k(1) = 1).
+        """
+        if max(self.degrees) < VALUE_NODE_LIMIT:
+            xs = self.propagate_at_nodes(p, c1, c2, 0)
+            return np.array([x[0, 0] for x in xs])
+        xs = self.propagate(p, c1, c2, 0)
+        return np.array([x[0].sum() for x in xs])
 
     def endpoint_jacobian(self, p: np.ndarray, c1: np.ndarray, c2: np.ndarray,
                           mode: int = 2) -> tuple[np.ndarray, np.ndarray]:

@@ -708,8 +708,9 @@ def iter_meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     tolerance : float
         Accepted relative residual of each segment.
     time_limit : float
-        Wall-time budget in s of the search itself: the time the caller spends between
-        two points does not count.
+        Wall-time budget in s, from the call: the time the caller spends between two
+        points counts too, so the search never runs past the call's time plus the
+        budget.
 
     Returns
     -------
@@ -730,18 +731,15 @@ def iter_meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     attempts = _check_positive_int(attempts, 'attempts')
     max_iterations = _check_positive_int(max_iterations, 'max_iterations')
     tolerance = _check_positive_float(tolerance, 'tolerance', finite=True)
-    budget = _check_positive_float(time_limit, 'time_limit', finite=True)
+    deadline = search_clock() + _check_positive_float(time_limit, 'time_limit', finite=True)
     return _meeting_search(flags, start, goal, count, attempts, max_iterations, tolerance,
-                           budget)
+                           deadline)
 
 
 def _meeting_search(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray, count: int,
-                    attempts: int, max_iterations: int, tolerance: float, budget: float
+                    attempts: int, max_iterations: int, tolerance: float, deadline: float
                     ) -> Iterator[MeetingPoint]:
     """Search of :func:`iter_meeting_points` on validated inputs (a generator)."""
-    # The budget counts the search's own time: the clock restarts at every resumption.
-    resumed = search_clock()
-    deadline = resumed + budget
     n = len(flags)
     m = n + 3  # coefficients of one minimal control: u1 (n + 2) and b0
     emap = endpoint_map(flags, n + 1, 0)
@@ -814,10 +812,7 @@ def _meeting_search(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray
         if point is None:
             continue
         found.append(point)
-        budget -= search_clock() - resumed
         yield point
-        resumed = search_clock()
-        deadline = resumed + budget
 
 
 # ---------------------------------------------------------------------------
