@@ -17,9 +17,8 @@ converts the paper's monomial controls (matlab-controls).
 
 The solver's end points, and their Jacobians up to :data:`NODE_LIMIT` points, are
 computed in an equivalent form, by the values of the same polynomials at
-Chebyshev–Lobatto points
-(:meth:`EndpointMap.propagate_at_nodes`): products there are products of values, and
-each quadrature is one fixed matrix.
+Chebyshev–Lobatto points (:meth:`EndpointMap.propagate_at_nodes`): products there are
+products of values, and each quadrature is one fixed matrix.
 
 Derivatives
 -----------
@@ -424,18 +423,20 @@ class EndpointMap:
         # as a chain of products keyed by its prefix (u2, i_1, i_2, …) with the
         # factor indices in decreasing order, so that integrands sharing the
         # factors of the later singular prolongations reuse the same products.
+        # Each step: the coordinate j, the slot of its integrand, and the products
+        # (dest, src, factor) first needed by it, prods[dest] = prods[src] · x_factor.
         slots: dict[tuple[int, ...], int] = {(): 0}
-        self._products: list[tuple[int, int, int]] = []     # (dest, src, factor)
-        self._quadratures: list[tuple[int, int]] = []       # (coordinate, slot)
+        self._steps: list[tuple[int, int, tuple[tuple[int, int, int], ...]]] = []
         for j in range(self.dimension - 2, -1, -1):
             key: tuple[int, ...] = ()
+            products = []
             for i in factors[j] or ():
                 new = key + (i,)
                 if new not in slots:
                     slots[new] = len(slots)
-                    self._products.append((slots[new], slots[key], i))
+                    products.append((slots[new], slots[key], i))
                 key = new
-            self._quadratures.append((j, slots[key]))
+            self._steps.append((j, slots[key], tuple(products)))
         self._slot_count = len(slots)
         # Warm the caches of the matrices used at every evaluation.
         _integration_matrix(u1_degree + 1)
@@ -492,12 +493,9 @@ class EndpointMap:
         # integrand of x_j only involves already computed x_i (i > j).
         prods: list[np.ndarray] = [None] * self._slot_count   # type: ignore[list-item]
         prods[0] = u2
-        pi = 0
-        for j, slot in self._quadratures:
-            while pi < len(self._products) and self._products[pi][0] <= slot:
-                dest, src, factor = self._products[pi]
+        for j, slot, products in self._steps:
+            for dest, src, factor in products:
                 prods[dest] = _stacked_product(prods[src], xs[factor])
-                pi += 1
             integrand = prods[slot]
             xj = integrand @ _integration_matrix(integrand.shape[1])
             xj[0, 0] += p[j]
@@ -542,16 +540,13 @@ class EndpointMap:
         prods: list[np.ndarray] = [None] * self._slot_count   # type: ignore[list-item]
         prods[0] = u2
         quadrature = tables.quadrature
-        pi = 0
-        for j, slot in self._quadratures:
-            while pi < len(self._products) and self._products[pi][0] <= slot:
-                dest, src, factor = self._products[pi]
+        for j, slot, products in self._steps:
+            for dest, src, factor in products:
                 a, b = prods[src], xs[factor]
                 out = a * b[0]
                 if rows > 1:
                     out[1:] += a[0] * b[1:]
                 prods[dest] = out
-                pi += 1
             xj = prods[slot] @ quadrature
             xj[0] += p[j]
             xs[j] = xj
