@@ -2,6 +2,7 @@
 
 import math
 import os
+import re
 import sys
 import time
 
@@ -227,6 +228,87 @@ def test_the_route_is_tried_with_the_next_steering_gain_where_one_fails():
     assert f'steering gain {gain:g}' in result.reason
     trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
     assert configuration_error(trajectory.final, goal) <= 1e-7
+
+
+# A three-trailer pair (case 7 of bench_gentle's three-trailer cases) whose gentle plan
+# in one chart has effort 8365 at T = 1 s: far above the route's.
+_COSTLY_GENTLE = ([0.3533404455328846, 0.4675226424158081, 0.6593222285600888,
+                   2.2000461063529, 3.9192992110518983, 2.44058163820024],
+                  [-0.4799243905288355, -0.43258014037839443, -0.07669057401447188,
+                   1.3503049034131827, 3.273213970679227, 2.605252444232412])
+
+
+@pytest.mark.timeout(120)
+def test_a_costly_gentle_plan_gives_way_to_a_cheaper_route():
+    start, goal = (np.array(v) for v in _COSTLY_GENTLE)
+    chain = plan(start, goal, mode='gentle', duration=1.0, route=False)
+    assert chain.effort > planner_module.ROUTE_COMPARISON_EFFORT
+    result = plan(start, goal, mode='gentle', duration=1.0)
+    assert result.reason.startswith('straightening route of ')
+    match = re.search(r'because the gentle plan \((.*)\) has effort ([0-9.e+]+), more than '
+                      r'1000 at 1 s; the route has effort ([0-9.e+]+)$', result.reason)
+    assert match is not None, result.reason
+    assert match.group(1) == chain.reason
+    assert float(match.group(2)) == pytest.approx(chain.effort, rel=1e-3)
+    assert float(match.group(3)) == pytest.approx(result.effort, rel=1e-3)
+    assert result.effort < 0.5 * chain.effort
+    trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
+    assert configuration_error(trajectory.final, goal) <= 1e-7
+
+
+def test_a_gentle_plan_below_the_comparison_effort_is_not_compared(monkeypatch):
+    calls = []
+
+    def route(*args):
+        calls.append(args)
+        raise AssertionError('the route must not be planned')
+
+    monkeypatch.setattr(planner_module, '_route_with_gains', route)
+    start = [0.0, 0.0, 0.0, 0.0, math.pi / 4]
+    goal = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
+    result = plan(start, goal, mode='gentle', duration=1.0)
+    assert result.effort * result.duration < planner_module.ROUTE_COMPARISON_EFFORT
+    assert result.reason == '1 segment in one chart tan,R,S'
+    assert calls == []
+
+
+@pytest.mark.parametrize('route_effort, kept', [(None, 'chain'), (math.inf, 'chain'),
+                                                (0.5, 'route')])
+def test_the_gentle_comparison_keeps_the_plan_of_less_effort(monkeypatch, route_effort,
+                                                             kept):
+    # The comparison on a plan below the threshold (threshold lowered to 0), against a
+    # route that fails (None), costs more (inf) or costs less: the chain's own pieces
+    # stand in for the route's, their efforts scaled.
+    start = [0.0, 0.0, 0.0, 0.0, math.pi / 4]
+    goal = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
+    chain = plan(start, goal, mode='gentle', duration=1.0)
+    monkeypatch.setattr(planner_module, 'ROUTE_COMPARISON_EFFORT', 0.0)
+    asked = []
+
+    def route(za, zb, mode, hitch_length, deadline, allow_fold, because):
+        asked.append(because)
+        if route_effort is None:
+            raise UnreachableError('the straightening route failed with steering gain 5: x')
+        pieces = planner_module._plan_unit(za, zb, 'gentle', hitch_length, deadline, 8,
+                                           allow_fold)[0]
+        for piece in pieces:
+            peak_v1, peak_v2, effort = planner_module.unit_summaries(
+                [(piece.chart, piece.trajectory)], hitch_length)[0]
+            piece.summary = (peak_v1, peak_v2, effort * route_effort)
+        return pieces, 'straightening route of 1 spans (stand-in)'
+
+    monkeypatch.setattr(planner_module, '_route_with_gains', route)
+    result = plan(start, goal, mode='gentle', duration=1.0)
+    assert len(asked) == 1
+    assert asked[0] == (f'the gentle plan ({chain.reason}) has effort {chain.effort:.4g}, '
+                        'more than 0 at 1 s')
+    if kept == 'chain':
+        assert result.reason == chain.reason
+        assert result.effort == chain.effort
+    else:
+        assert result.reason == ('straightening route of 1 spans (stand-in); the route has '
+                                 f'effort {0.5 * chain.effort:.4g}')
+        assert result.effort == pytest.approx(0.5 * chain.effort, rel=1e-12)
 
 
 def test_forward_way_points_take_a_steering_law():

@@ -38,6 +38,10 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    backwards. Each piece of a motion is its own KR controls fitted by polynomials and
    corrected onto the exact end point (else halved along the motion, and at the last
    planned like any span).
+5c. **Gentle plans against the route.** In the gentle mode, a chain-of-charts plan of
+   high effort (above :data:`ROUTE_COMPARISON_EFFORT` at a duration of 1 s: gentle
+   segments that graze chart boundaries) is compared with the straightening route in
+   the time left, and the plan of less effort is kept.
 6. **Time scaling.** Each segment is planned on s ∈ [0, 1]; it executes on
    [t_k, t_k + T_k] with commands divided by T_k. T is given (shared between segments
    in proportion to their need), or the smallest that keeps |v1| ≤ max_yaw_rate and
@@ -59,7 +63,7 @@ from __future__ import annotations
 import math
 import re
 import time
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -640,21 +644,11 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     except UnreachableError as exc:
         if not (route and za.size > 3):
             raise
-        # The route under each steering gain in turn (the first one, STEERING_GAIN, is
-        # the route's default; the others drive through other configurations).
-        route_failures: list[str] = []
-        for gain in _ROUTE_GAINS:
-            if route_failures and search_clock() > deadline:
-                break
-            try:
-                return _plan_route(za, zb, mode, hitch_length, deadline, allow_fold, str(exc),
-                                   gain)
-            except UnreachableError as route_exc:
-                route_failures.append(f'with steering gain {gain:g}: {route_exc}')
-        tried = (f'; {len(_ROUTE_GAINS) - len(route_failures)} steering gains not tried '
-                 '(time limit)' if len(route_failures) < len(_ROUTE_GAINS) else '')
-        raise UnreachableError(f'{exc}; then the straightening route failed '
-                               f'{"; then ".join(route_failures)}{tried}') from None
+        try:
+            return _route_with_gains(za, zb, mode, hitch_length, deadline, allow_fold,
+                                     f'the chain failed: {_short(str(exc))}')
+        except UnreachableError as route_exc:
+            raise UnreachableError(f'{exc}; then {route_exc}') from None
     charts = [pieces[0].chart]
     for piece in pieces[1:]:
         if piece.chart is not charts[-1]:
@@ -668,12 +662,36 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                     f'{count} segments')
 
 
+def _route_with_gains(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
+                      deadline: float, allow_fold: bool, because: str
+                      ) -> tuple[list[_Piece], str]:
+    """Plan the straightening route under each steering gain of :data:`_ROUTE_GAINS` in turn.
+
+    The first gain that plans wins (the first one, STEERING_GAIN, is the route's
+    default; the others drive through other configurations); a gain is not tried once
+    the time limit has passed. ``because``: why the route is planned (for the plan's
+    reason). Raises UnreachableError listing every gain's failure.
+    """
+    route_failures: list[str] = []
+    for gain in _ROUTE_GAINS:
+        if route_failures and search_clock() > deadline:
+            break
+        try:
+            return _plan_route(za, zb, mode, hitch_length, deadline, allow_fold, because, gain)
+        except UnreachableError as route_exc:
+            route_failures.append(f'with steering gain {gain:g}: {route_exc}')
+    tried = (f'; {len(_ROUTE_GAINS) - len(route_failures)} steering gains not tried '
+             '(time limit)' if len(route_failures) < len(_ROUTE_GAINS) else '')
+    raise UnreachableError(f'the straightening route failed {"; then ".join(route_failures)}'
+                           f'{tried}')
+
+
 #: A span of the straightening route: (a, b, law, reverse, travel); see :func:`_plan_route`.
 _RouteSpan = tuple[np.ndarray, np.ndarray, SteeringLaw | None, bool | None, float]
 
 
 def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
-                deadline: float, allow_fold: bool, why: str, gain: float = STEERING_GAIN
+                deadline: float, allow_fold: bool, because: str, gain: float = STEERING_GAIN
                 ) -> tuple[list[_Piece], str]:
     """Plan along the straightening route: way points on feasible forward motions.
 
@@ -700,7 +718,8 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
 
     ``gain`` is the steering law's (:class:`.route.MeanHeading`), for the forward
     motions of both ends and the goal's line; the plan's reason names it where it is not
-    the default :data:`.route.STEERING_GAIN`.
+    the default :data:`.route.STEERING_GAIN`. ``because`` ends the plan's reason (why
+    the route was planned).
     """
     straightening = MeanHeading(gain)
     ahead_a = forward_way_points(za, step=_ROUTE_STEP, straight=_ROUTE_STRAIGHT,
@@ -773,7 +792,7 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     return pieces, (f'straightening route of {len(spans)} spans in minimal mode{law_note} '
                     f'(forward {ahead_a.distance:g} hitch lengths from the start, {travel:g} '
                     f'in the middle, {ahead_b.distance:g} to the goal), {len(pieces)} segments, '
-                    f'because the chain failed: {_short(why)}')
+                    f'because {because}')
 
 
 def _end_miss(chart: Chart, trajectory: KRTrajectory, target: np.ndarray) -> float:
@@ -1068,6 +1087,75 @@ def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                               failures)
 
 
+# -- time scaling and the gentle mode's comparison ------------------------------------------
+#: Effort of a gentle chain-of-charts plan, at a duration of 1 s (its effort times its
+#: duration, which time scaling leaves unchanged), above which the gentle mode plans the
+#: straightening route too and keeps the plan of less effort. On the 500-pair benchmark
+#: no route plan cost less than 959 at T = 1 s (three trailers; 1470 for four, 2285 for
+#: five), and 50 of the 92 three-trailer chains cost more than 3000 (up to 8e5: chains
+#: whose gentle segments graze chart boundaries).
+ROUTE_COMPARISON_EFFORT = 1000.0
+
+
+def _durations(peaks: list[tuple[float, float]], total: float | None, speed: float | None,
+               yaw: float | None) -> list[float]:
+    """Return the segments' durations (s) from their unit-time peaks (max |ṽ1|, max |L ṽ2|).
+
+    Without ``total``, each segment gets the shortest duration within the limits; with
+    it, ``total`` is shared in proportion to those needs, and UnreachableError is raised
+    when that breaks a given limit.
+    """
+    need = [max(v1 / (yaw or 1.0), v2 / (speed or 1.0)) for v1, v2 in peaks]
+    need = [max(value, 1e-12) for value in need]
+    if total is None:
+        return need
+    durations = [total * value / sum(need) for value in need]
+    if speed is not None or yaw is not None:
+        shortest = sum(need) if speed is not None and yaw is not None else None
+        over = [(v1 / d, v2 / d) for (v1, v2), d in zip(peaks, durations)]
+        too_fast = any((yaw is not None and a > yaw * (1 + 1e-9))
+                       or (speed is not None and b > speed * (1 + 1e-9)) for a, b in over)
+        if too_fast:
+            hint = f'; it needs at least {shortest:.6g} s' if shortest else ''
+            raise UnreachableError(f'duration {total:g} s is too short for the velocity '
+                                   f'limits{hint}')
+    return durations
+
+
+def _cheaper_of_chain_and_route(
+        pieces: list[_Piece], reason: str, za: np.ndarray, zb: np.ndarray,
+        hitch_length: float, deadline: float, allow_fold: bool,
+        scaled: Callable[[list[_Piece]], tuple[list[float], float]]
+) -> tuple[list[_Piece], str]:
+    """Gentle mode: return the chain's plan, or the straightening route's where it costs less.
+
+    ``scaled(pieces)`` returns a candidate's (durations, effort) as the plan will be
+    timed. A chain whose effort times duration is at most :data:`ROUTE_COMPARISON_EFFORT`
+    is returned at once. Otherwise the route is planned in the time left
+    (:func:`_route_with_gains`), and the plan of less effort is returned, the route's
+    with a reason that gives both efforts. The chain is kept when the route fails, or
+    when its time scaling fails (a given duration too short for the limits) while the
+    chain's does not.
+    """
+    try:
+        durations, chain_effort = scaled(pieces)
+    except UnreachableError:
+        return pieces, reason  # the plan's own time scaling reports it
+    if not chain_effort * sum(durations) > ROUTE_COMPARISON_EFFORT:
+        return pieces, reason
+    try:
+        route_pieces, route_reason = _route_with_gains(
+            za, zb, 'gentle', hitch_length, deadline, allow_fold,
+            f'the gentle plan ({_short(reason, 120)}) has effort {chain_effort:.4g}, '
+            f'more than {ROUTE_COMPARISON_EFFORT:g} at 1 s')
+        route_effort = scaled(route_pieces)[1]
+    except UnreachableError:
+        return pieces, reason
+    if not route_effort < chain_effort:
+        return pieces, reason
+    return route_pieces, f'{route_reason}; the route has effort {route_effort:.4g}'
+
+
 # -- the entry point ------------------------------------------------------------------------
 def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
          mode: str = 'gentle', duration: float | None = None,
@@ -1114,7 +1202,10 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         goal train's line and is joined to it, and the plan follows those motions (the
         goal's ones backwards) with short segments (:func:`_plan_route`). Such a plan
         has tens of segments and drives tens of hitch lengths; the chain then gets half
-        the time limit (a quarter for four trailers, a tenth from five on).
+        the time limit (a quarter for four trailers, a tenth from five on). In the gentle
+        mode the route is also planned, in the time left, where the chain's plan costs
+        more than :data:`ROUTE_COMPARISON_EFFORT` at a duration of 1 s, and the plan of
+        less effort is returned (its reason gives both efforts).
 
     Returns
     -------
@@ -1173,39 +1264,40 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     unit_goal[:2] = (zg[:2] - zs[:2]) / length
     if not np.all(np.isfinite(unit_goal[:2])):
         raise ConfigurationError('goal position minus start position overflows')
-    # Steps 2–5: unit-model segments. The search's deadline is on the search clock:
-    # chart formulas compiled on their first use in this process (up to
-    # COMPILE_ALLOWANCE seconds of them) do not use up the time limit (see .clock).
     if configuration_error(unit_start, unit_goal) == 0.0:
         raise UnreachableError('start and goal are the same configuration: nothing to plan '
                                '(a zero-length plan has no duration)')
+
+    def scaled(candidate: list[_Piece]) -> tuple[list[float], float]:
+        # Step 6 (used by step 5c too): time scaling, from each segment's peak commands
+        # on the unit model; returns (durations, effort), and the pieces keep their
+        # summaries. The peaks and the efforts of all segments are evaluated together
+        # (one compiled pass per chart pattern and round: a route plan has tens of
+        # segments), except those already known from a ranking of candidates.
+        summaries = unit_summaries([(piece.chart, piece.trajectory) for piece in candidate],
+                                   length, known=[piece.summary for piece in candidate])
+        for piece, summary in zip(candidate, summaries):
+            piece.summary = summary
+        durations = _durations([(v1, v2) for v1, v2, _ in summaries], total, speed, yaw)
+        return durations, sum(unit / d for (_, _, unit), d in zip(summaries, durations))
+
+    # Steps 2–5: unit-model segments. The search's deadline is on the search clock:
+    # chart formulas compiled on their first use in this process (up to
+    # COMPILE_ALLOWANCE seconds of them) do not use up the time limit (see .clock).
     with compile_allowance(COMPILE_ALLOWANCE):
         deadline = search_clock() + budget
         pieces, reason = _plan_unit(unit_start, unit_goal, mode, length, deadline, max_charts,
                                     bool(allow_fold), bool(route))
+        # Step 5c (gentle mode): a chain of charts of high effort against the
+        # straightening route, in the time left (:func:`_cheaper_of_chain_and_route`).
+        if (mode == 'gentle' and route and n > 0 and not reason.startswith('straightening')
+                and search_clock() <= deadline):
+            pieces, reason = _cheaper_of_chain_and_route(
+                pieces, reason, unit_start, unit_goal, length, deadline, bool(allow_fold),
+                scaled)
 
-    # Step 6: time scaling, from each segment's peak commands on the unit model. The
-    # peaks and the efforts of all segments are evaluated together (one compiled pass
-    # per chart pattern and round: a route plan has tens of segments), except those
-    # already known from a ranking of candidates.
-    summaries = unit_summaries([(piece.chart, piece.trajectory) for piece in pieces], length,
-                               known=[piece.summary for piece in pieces])
-    peaks = [(v1, v2) for v1, v2, _ in summaries]
-    need = [max(v1 / (yaw or 1.0), v2 / (speed or 1.0)) for v1, v2 in peaks]
-    need = [max(value, 1e-12) for value in need]
-    if total is None:
-        durations = need
-    else:
-        durations = [total * value / sum(need) for value in need]
-        if speed is not None or yaw is not None:
-            shortest = sum(need) if speed is not None and yaw is not None else None
-            over = [(v1 / d, v2 / d) for (v1, v2), d in zip(peaks, durations)]
-            too_fast = any((yaw is not None and a > yaw * (1 + 1e-9))
-                           or (speed is not None and b > speed * (1 + 1e-9)) for a, b in over)
-            if too_fast:
-                hint = f'; it needs at least {shortest:.6g} s' if shortest else ''
-                raise UnreachableError(f'duration {total:g} s is too short for the velocity '
-                                       f'limits{hint}')
+    # Step 6: time scaling.
+    durations, effort = scaled(pieces)
     segments = []
     t = 0.0
     for piece, dur in zip(pieces, durations):
@@ -1231,7 +1323,6 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     gain = max(piece.gain for piece in pieces)
     crossings = tuple(Crossing(j, ts) for seg in segments for j, ts in seg.singular_crossings())
     margin = min(piece.margin for piece in pieces)
-    effort = sum(unit / seg.duration for (_, _, unit), seg in zip(summaries, segments))
     path = np.concatenate([seg.configuration(np.linspace(seg.t_start, seg.t_end, 129))
                            for seg in segments])
     hitch = max_hitch(path, zs)
