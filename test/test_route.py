@@ -236,79 +236,100 @@ _COSTLY_GENTLE = ([0.3533404455328846, 0.4675226424158081, 0.6593222285600888,
                    2.2000461063529, 3.9192992110518983, 2.44058163820024],
                   [-0.4799243905288355, -0.43258014037839443, -0.07669057401447188,
                    1.3503049034131827, 3.273213970679227, 2.605252444232412])
+_NUMBER = r'([0-9.e+]+)'
 
 
 @pytest.mark.timeout(120)
 def test_a_costly_gentle_plan_gives_way_to_a_cheaper_route():
     start, goal = (np.array(v) for v in _COSTLY_GENTLE)
-    chain = plan(start, goal, mode='gentle', duration=1.0, route=False)
-    assert chain.effort > planner_module.ROUTE_COMPARISON_EFFORT
+    first = plan(start, goal, mode='gentle', duration=1.0, route=False)
+    assert first.effort > planner_module.ROUTE_COMPARISON_EFFORT
     result = plan(start, goal, mode='gentle', duration=1.0)
     assert result.reason.startswith('straightening route of ')
-    match = re.search(r'because the gentle plan \((.*)\) has effort ([0-9.e+]+), more than '
-                      r'1000 at 1 s; the route has effort ([0-9.e+]+)$', result.reason)
+    match = re.search(rf'because the gentle plan \((.*)\) has effort {_NUMBER} \({_NUMBER} '
+                      rf'at 1 s, more than 1000\); the route has effort {_NUMBER}$',
+                      result.reason)
     assert match is not None, result.reason
-    assert match.group(1) == chain.reason
-    assert float(match.group(2)) == pytest.approx(chain.effort, rel=1e-3)
-    assert float(match.group(3)) == pytest.approx(result.effort, rel=1e-3)
-    assert result.effort < 0.5 * chain.effort
+    assert match.group(1) == first.reason
+    assert float(match.group(2)) == pytest.approx(first.effort, rel=1e-3)
+    assert float(match.group(3)) == pytest.approx(first.effort, rel=1e-3)
+    assert float(match.group(4)) == pytest.approx(result.effort, rel=1e-3)
+    assert result.effort < 0.5 * first.effort
     trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
     assert configuration_error(trajectory.final, goal) <= 1e-7
 
 
-def test_a_gentle_plan_below_the_comparison_effort_is_not_compared(monkeypatch):
-    calls = []
-
-    def route(*args):
-        calls.append(args)
-        raise AssertionError('the route must not be planned')
-
-    monkeypatch.setattr(planner_module, '_route_with_gains', route)
-    start = [0.0, 0.0, 0.0, 0.0, math.pi / 4]
-    goal = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
-    result = plan(start, goal, mode='gentle', duration=1.0)
-    assert result.effort * result.duration < planner_module.ROUTE_COMPARISON_EFFORT
-    assert result.reason == '1 segment in one chart tan,R,S'
-    assert calls == []
+_FIGURE_1 = ([0.0, 0.0, 0.0, 0.0, math.pi / 4], [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4])
 
 
-@pytest.mark.parametrize('route_effort, kept', [(None, 'chain'), (math.inf, 'chain'),
-                                                (0.5, 'route')])
-def test_the_gentle_comparison_keeps_the_plan_of_less_effort(monkeypatch, route_effort,
-                                                             kept):
-    # The comparison on a plan below the threshold (threshold lowered to 0), against a
-    # route that fails (None), costs more (inf) or costs less: the chain's own pieces
-    # stand in for the route's, their efforts scaled.
-    start = [0.0, 0.0, 0.0, 0.0, math.pi / 4]
-    goal = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
-    chain = plan(start, goal, mode='gentle', duration=1.0)
-    monkeypatch.setattr(planner_module, 'ROUTE_COMPARISON_EFFORT', 0.0)
-    asked = []
+def _stand_in_route(monkeypatch, factor, asked):
+    """Replace the route by the plan in the charts with its efforts times ``factor``.
 
+    ``factor`` None: the route fails; 'overflow': its path overflows. ``asked`` collects
+    the reasons the route is asked with.
+    """
     def route(za, zb, mode, hitch_length, deadline, allow_fold, because):
         asked.append(because)
-        if route_effort is None:
+        if factor is None:
             raise UnreachableError('the straightening route failed with steering gain 5: x')
+        if factor == 'overflow':
+            raise ConfigurationError('configuration has non-finite entries')
         pieces = planner_module._plan_unit(za, zb, 'gentle', hitch_length, deadline, 8,
                                            allow_fold)[0]
         for piece in pieces:
             peak_v1, peak_v2, effort = planner_module.unit_summaries(
                 [(piece.chart, piece.trajectory)], hitch_length)[0]
-            piece.summary = (peak_v1, peak_v2, effort * route_effort)
+            piece.summary = (peak_v1, peak_v2, effort * factor)
         return pieces, 'straightening route of 1 spans (stand-in)'
 
     monkeypatch.setattr(planner_module, '_route_with_gains', route)
-    result = plan(start, goal, mode='gentle', duration=1.0)
-    assert len(asked) == 1
-    assert asked[0] == (f'the gentle plan ({chain.reason}) has effort {chain.effort:.4g}, '
-                        'more than 0 at 1 s')
-    if kept == 'chain':
-        assert result.reason == chain.reason
-        assert result.effort == chain.effort
+
+
+def test_a_gentle_plan_below_the_comparison_effort_is_not_compared(monkeypatch):
+    asked = []
+    _stand_in_route(monkeypatch, 0.5, asked)
+    result = plan(*_FIGURE_1, mode='gentle', duration=1.0)
+    assert result.effort * result.duration < planner_module.ROUTE_COMPARISON_EFFORT
+    assert result.reason == '1 segment in one chart tan,R,S'
+    assert asked == []
+
+
+@pytest.mark.parametrize('factor, kept', [(None, 'first'), ('overflow', 'first'),
+                                          (math.inf, 'first'), (0.5, 'route')])
+def test_the_gentle_comparison_keeps_the_plan_of_less_effort(monkeypatch, factor, kept):
+    # The comparison on a plan below the threshold (threshold lowered to 0), against a
+    # route that fails (None), overflows, costs more (inf) or costs less: the plan's own
+    # pieces stand in for the route's, their efforts scaled.
+    first = plan(*_FIGURE_1, mode='gentle', duration=1.0)
+    monkeypatch.setattr(planner_module, 'ROUTE_COMPARISON_EFFORT', 0.0)
+    asked = []
+    _stand_in_route(monkeypatch, factor, asked)
+    result = plan(*_FIGURE_1, mode='gentle', duration=1.0)
+    assert asked == [f'the gentle plan ({first.reason}) has effort {first.effort:.4g} '
+                     f'({first.effort:.4g} at 1 s, more than 0)']
+    if kept == 'first':
+        assert result.reason == first.reason
+        assert result.effort == first.effort
     else:
         assert result.reason == ('straightening route of 1 spans (stand-in); the route has '
-                                 f'effort {0.5 * chain.effort:.4g}')
-        assert result.effort == pytest.approx(0.5 * chain.effort, rel=1e-12)
+                                 f'effort {0.5 * first.effort:.4g}')
+        assert result.effort == pytest.approx(0.5 * first.effort, rel=1e-12)
+
+
+@pytest.mark.parametrize('duration', [0.25, 4.0])
+def test_the_comparison_threshold_is_on_the_effort_at_one_second(monkeypatch, duration):
+    # Effort times duration does not depend on the duration: with the threshold at half
+    # of it, the plan is compared at any duration (at 4 s its effort alone is below).
+    first = plan(*_FIGURE_1, mode='gentle', duration=duration)
+    at_one_second = first.effort * duration
+    monkeypatch.setattr(planner_module, 'ROUTE_COMPARISON_EFFORT', 0.5 * at_one_second)
+    asked = []
+    _stand_in_route(monkeypatch, 0.5, asked)
+    result = plan(*_FIGURE_1, mode='gentle', duration=duration)
+    assert asked == [f'the gentle plan ({first.reason}) has effort {first.effort:.4g} '
+                     f'({at_one_second:.4g} at 1 s, more than {0.5 * at_one_second:g})']
+    assert result.effort == pytest.approx(0.5 * first.effort, rel=1e-12)
+    assert result.duration == pytest.approx(duration, rel=1e-12)
 
 
 def test_forward_way_points_take_a_steering_law():

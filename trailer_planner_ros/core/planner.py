@@ -38,10 +38,10 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    backwards. Each piece of a motion is its own KR controls fitted by polynomials and
    corrected onto the exact end point (else halved along the motion, and at the last
    planned like any span).
-5c. **Gentle plans against the route.** In the gentle mode, a chain-of-charts plan of
-   high effort (above :data:`ROUTE_COMPARISON_EFFORT` at a duration of 1 s: gentle
-   segments that graze chart boundaries) is compared with the straightening route in
-   the time left, and the plan of less effort is kept.
+5c. **Gentle plans against the route.** In the gentle mode, a plan found in one chart
+   or a chain of charts whose effort is high (above :data:`ROUTE_COMPARISON_EFFORT` at a
+   duration of 1 s: gentle segments that graze chart boundaries) is compared with the
+   straightening route, planned in the time left, and the plan of less effort is kept.
 6. **Time scaling.** Each segment is planned on s ∈ [0, 1]; it executes on
    [t_k, t_k + T_k] with commands divided by T_k. T is given (shared between segments
    in proportion to their need), or the smallest that keeps |v1| ≤ max_yaw_rate and
@@ -71,7 +71,7 @@ from numpy.typing import ArrayLike
 from .clock import COMPILE_ALLOWANCE, compile_allowance, search_clock
 from .chart import Chart
 from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
-                     UnreachableError)
+                     TrailerPlannerError, UnreachableError)
 from .gentle import gentle_controls
 from .kumpera_ruiz import u2_coordinate
 from .pattern import Pattern, validate_configuration
@@ -622,8 +622,11 @@ def _way_points(za: np.ndarray, zb: np.ndarray, pieces: int) -> list[np.ndarray]
 
 def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                deadline: float, max_pieces: int, allow_fold: bool, route: bool = True
-               ) -> tuple[list[_Piece], str]:
+               ) -> tuple[list[_Piece], str, bool]:
     """Plan from za to zb: in one chart if possible, else through a chain of charts.
+
+    Returns the pieces, the plan's reason and whether the pieces are the straightening
+    route's.
 
     The chain bisects the straight line in (ξ, θ0, hitch angles) recursively: a span
     that no chart covers, or that fails in its chart, is split at its midpoint, and
@@ -646,7 +649,7 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
             raise
         try:
             return _route_with_gains(za, zb, mode, hitch_length, deadline, allow_fold,
-                                     f'the chain failed: {_short(str(exc))}')
+                                     f'the chain failed: {_short(str(exc))}') + (True,)
         except UnreachableError as route_exc:
             raise UnreachableError(f'{exc}; then {route_exc}') from None
     charts = [pieces[0].chart]
@@ -656,10 +659,10 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     count = len(pieces)
     if len(charts) == 1:
         return pieces, f'{count} segment{"s" if count > 1 else ""} in one chart ' \
-            f'{charts[0].pattern}'
+            f'{charts[0].pattern}', False
     patterns = ' -> '.join(str(c.pattern) for c in charts)
     return pieces, (f'chain of {len(charts)} charts ({patterns}) because {failures[0]}; '
-                    f'{count} segments')
+                    f'{count} segments'), False
 
 
 def _route_with_gains(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
@@ -1088,12 +1091,12 @@ def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
 
 
 # -- time scaling and the gentle mode's comparison ------------------------------------------
-#: Effort of a gentle chain-of-charts plan, at a duration of 1 s (its effort times its
-#: duration, which time scaling leaves unchanged), above which the gentle mode plans the
-#: straightening route too and keeps the plan of less effort. On the 500-pair benchmark
-#: no route plan cost less than 959 at T = 1 s (three trailers; 1470 for four, 2285 for
-#: five), and 50 of the 92 three-trailer chains cost more than 3000 (up to 8e5: chains
-#: whose gentle segments graze chart boundaries).
+#: Effort of a gentle plan found in the charts (one chart or a chain), at a duration of
+#: 1 s (its effort times its duration, which time scaling leaves unchanged), above which
+#: the gentle mode plans the straightening route too and keeps the plan of less effort.
+#: On the 500-pair benchmark no route plan cost less than 959 at T = 1 s (three
+#: trailers; 1470 for four, 2285 for five), and 50 of the 92 three-trailer plans in the
+#: charts cost more than 3000 (up to 8e5: gentle segments that graze chart boundaries).
 ROUTE_COMPARISON_EFFORT = 1000.0
 
 
@@ -1122,36 +1125,39 @@ def _durations(peaks: list[tuple[float, float]], total: float | None, speed: flo
     return durations
 
 
-def _cheaper_of_chain_and_route(
+def _compare_with_route(
         pieces: list[_Piece], reason: str, za: np.ndarray, zb: np.ndarray,
         hitch_length: float, deadline: float, allow_fold: bool,
         scaled: Callable[[list[_Piece]], tuple[list[float], float]]
 ) -> tuple[list[_Piece], str]:
-    """Gentle mode: return the chain's plan, or the straightening route's where it costs less.
+    """Gentle mode: return the plan found in the charts, or the route's where it costs less.
 
     ``scaled(pieces)`` returns a candidate's (durations, effort) as the plan will be
-    timed. A chain whose effort times duration is at most :data:`ROUTE_COMPARISON_EFFORT`
-    is returned at once. Otherwise the route is planned in the time left
+    timed; the efforts compared are those (∫(v1² + v2²) dt at each plan's own duration:
+    with velocity limits the longer plan is also the slower one). A plan whose effort
+    times duration is at most :data:`ROUTE_COMPARISON_EFFORT` is returned at once.
+    Otherwise the straightening route is planned in the time left
     (:func:`_route_with_gains`), and the plan of less effort is returned, the route's
-    with a reason that gives both efforts. The chain is kept when the route fails, or
-    when its time scaling fails (a given duration too short for the limits) while the
-    chain's does not.
+    with a reason that gives both efforts. The first plan is kept when the route fails
+    in any way (no route within the time limit, a path that overflows, a given
+    duration too short for the limits) while its own time scaling does not.
     """
     try:
-        durations, chain_effort = scaled(pieces)
+        durations, effort = scaled(pieces)
     except UnreachableError:
         return pieces, reason  # the plan's own time scaling reports it
-    if not chain_effort * sum(durations) > ROUTE_COMPARISON_EFFORT:
+    at_one_second = effort * sum(durations)
+    if not at_one_second > ROUTE_COMPARISON_EFFORT:
         return pieces, reason
     try:
         route_pieces, route_reason = _route_with_gains(
             za, zb, 'gentle', hitch_length, deadline, allow_fold,
-            f'the gentle plan ({_short(reason, 120)}) has effort {chain_effort:.4g}, '
-            f'more than {ROUTE_COMPARISON_EFFORT:g} at 1 s')
+            f'the gentle plan ({_short(reason, 120)}) has effort {effort:.4g} '
+            f'({at_one_second:.4g} at 1 s, more than {ROUTE_COMPARISON_EFFORT:g})')
         route_effort = scaled(route_pieces)[1]
-    except UnreachableError:
+    except (TrailerPlannerError, np.linalg.LinAlgError):
         return pieces, reason
-    if not route_effort < chain_effort:
+    if not route_effort < effort:
         return pieces, reason
     return route_pieces, f'{route_reason}; the route has effort {route_effort:.4g}'
 
@@ -1203,9 +1209,10 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         goal's ones backwards) with short segments (:func:`_plan_route`). Such a plan
         has tens of segments and drives tens of hitch lengths; the chain then gets half
         the time limit (a quarter for four trailers, a tenth from five on). In the gentle
-        mode the route is also planned, in the time left, where the chain's plan costs
-        more than :data:`ROUTE_COMPARISON_EFFORT` at a duration of 1 s, and the plan of
-        less effort is returned (its reason gives both efforts).
+        mode the route is also planned, in the time left, where the plan found in the
+        charts (one chart or a chain) costs more than :data:`ROUTE_COMPARISON_EFFORT` at
+        a duration of 1 s, and the plan of less effort is returned (its reason gives both
+        efforts).
 
     Returns
     -------
@@ -1286,13 +1293,13 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     # COMPILE_ALLOWANCE seconds of them) do not use up the time limit (see .clock).
     with compile_allowance(COMPILE_ALLOWANCE):
         deadline = search_clock() + budget
-        pieces, reason = _plan_unit(unit_start, unit_goal, mode, length, deadline, max_charts,
-                                    bool(allow_fold), bool(route))
-        # Step 5c (gentle mode): a chain of charts of high effort against the
-        # straightening route, in the time left (:func:`_cheaper_of_chain_and_route`).
-        if (mode == 'gentle' and route and n > 0 and not reason.startswith('straightening')
+        pieces, reason, on_route = _plan_unit(unit_start, unit_goal, mode, length, deadline,
+                                              max_charts, bool(allow_fold), bool(route))
+        # Step 5c (gentle mode): a plan in the charts of high effort against the
+        # straightening route, in the time left (:func:`_compare_with_route`).
+        if (mode == 'gentle' and route and n > 0 and not on_route
                 and search_clock() <= deadline):
-            pieces, reason = _cheaper_of_chain_and_route(
+            pieces, reason = _compare_with_route(
                 pieces, reason, unit_start, unit_goal, length, deadline, bool(allow_fold),
                 scaled)
 
