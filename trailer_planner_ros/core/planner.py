@@ -63,7 +63,7 @@ from __future__ import annotations
 import math
 import re
 import time
-from typing import Callable, Iterator
+from typing import Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -1100,41 +1100,53 @@ def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
 ROUTE_COMPARISON_EFFORT = 1000.0
 
 
-def _durations(peaks: list[tuple[float, float]], total: float | None, speed: float | None,
-               yaw: float | None) -> list[float]:
-    """Return the segments' durations (s) from their unit-time peaks (max |ṽ1|, max |L ṽ2|).
+def _time_scaling(pieces: list[_Piece], hitch_length: float, total: float | None,
+                  speed: float | None, yaw: float | None) -> tuple[list[float], float]:
+    """Return a candidate plan's segment durations (s) and its effort ∫(v1² + v2²) dt.
 
-    Without ``total``, each segment gets the shortest duration within the limits; with
-    it, ``total`` is shared in proportion to those needs, and UnreachableError is raised
+    From each segment's peak commands on the unit model (step 6 of :func:`plan`). The
+    peaks and the efforts of all segments are evaluated together (one compiled pass per
+    chart pattern and round: a route plan has tens of segments), except those already
+    known from a ranking of candidates; every piece keeps its summary. Without
+    ``total``, each segment gets the shortest duration within the limits; with it,
+    ``total`` is shared in proportion to those needs, and UnreachableError is raised
     when that breaks a given limit.
     """
+    summaries = unit_summaries([(piece.chart, piece.trajectory) for piece in pieces],
+                               hitch_length, known=[piece.summary for piece in pieces])
+    for piece, summary in zip(pieces, summaries):
+        piece.summary = summary
+    peaks = [(v1, v2) for v1, v2, _ in summaries]
     need = [max(v1 / (yaw or 1.0), v2 / (speed or 1.0)) for v1, v2 in peaks]
     need = [max(value, 1e-12) for value in need]
     if total is None:
-        return need
-    durations = [total * value / sum(need) for value in need]
-    if speed is not None or yaw is not None:
-        shortest = sum(need) if speed is not None and yaw is not None else None
-        over = [(v1 / d, v2 / d) for (v1, v2), d in zip(peaks, durations)]
-        too_fast = any((yaw is not None and a > yaw * (1 + 1e-9))
-                       or (speed is not None and b > speed * (1 + 1e-9)) for a, b in over)
-        if too_fast:
-            hint = f'; it needs at least {shortest:.6g} s' if shortest else ''
-            raise UnreachableError(f'duration {total:g} s is too short for the velocity '
-                                   f'limits{hint}')
-    return durations
+        durations = need
+    else:
+        durations = [total * value / sum(need) for value in need]
+        if speed is not None or yaw is not None:
+            shortest = sum(need) if speed is not None and yaw is not None else None
+            over = [(v1 / d, v2 / d) for (v1, v2), d in zip(peaks, durations)]
+            too_fast = any((yaw is not None and a > yaw * (1 + 1e-9))
+                           or (speed is not None and b > speed * (1 + 1e-9))
+                           for a, b in over)
+            if too_fast:
+                hint = f'; it needs at least {shortest:.6g} s' if shortest else ''
+                raise UnreachableError(f'duration {total:g} s is too short for the velocity '
+                                       f'limits{hint}')
+    return durations, sum(unit / d for (_, _, unit), d in zip(summaries, durations))
 
 
 def _compare_with_route(
         pieces: list[_Piece], reason: str, za: np.ndarray, zb: np.ndarray,
         hitch_length: float, deadline: float, allow_fold: bool,
-        scaled: Callable[[list[_Piece]], tuple[list[float], float]]
+        timing: tuple[float | None, float | None, float | None]
 ) -> tuple[list[_Piece], str]:
     """Gentle mode: return the plan found in the charts, or the route's where it costs less.
 
-    ``scaled(pieces)`` returns a candidate's (durations, effort) as the plan will be
-    timed; the efforts compared are those (∫(v1² + v2²) dt at each plan's own duration:
-    with velocity limits the longer plan is also the slower one). A plan whose effort
+    ``timing`` is the plan's (duration, max_speed, max_yaw_rate); the efforts compared
+    are those of :func:`_time_scaling`, as each plan will be timed (∫(v1² + v2²) dt at
+    each plan's own duration: with velocity limits the longer plan is also the slower
+    one). A plan whose effort
     times duration is at most :data:`ROUTE_COMPARISON_EFFORT` is returned at once.
     Otherwise the straightening route is planned in the time left
     (:func:`_route_with_gains`), and the plan of less effort is returned, the route's
@@ -1143,7 +1155,7 @@ def _compare_with_route(
     duration too short for the limits) while its own time scaling does not.
     """
     try:
-        durations, effort = scaled(pieces)
+        durations, effort = _time_scaling(pieces, hitch_length, *timing)
     except UnreachableError:
         return pieces, reason  # the plan's own time scaling reports it
     at_one_second = effort * sum(durations)
@@ -1154,7 +1166,7 @@ def _compare_with_route(
             za, zb, 'gentle', hitch_length, deadline, allow_fold,
             f'the gentle plan ({_short(reason, 120)}) has effort {effort:.4g} '
             f'({at_one_second:.4g} at 1 s, more than {ROUTE_COMPARISON_EFFORT:g})')
-        route_effort = scaled(route_pieces)[1]
+        route_effort = _time_scaling(route_pieces, hitch_length, *timing)[1]
     except (TrailerPlannerError, np.linalg.LinAlgError):
         return pieces, reason
     if not route_effort < effort:
@@ -1275,19 +1287,6 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         raise UnreachableError('start and goal are the same configuration: nothing to plan '
                                '(a zero-length plan has no duration)')
 
-    def scaled(candidate: list[_Piece]) -> tuple[list[float], float]:
-        # Step 6 (used by step 5c too): time scaling, from each segment's peak commands
-        # on the unit model; returns (durations, effort), and the pieces keep their
-        # summaries. The peaks and the efforts of all segments are evaluated together
-        # (one compiled pass per chart pattern and round: a route plan has tens of
-        # segments), except those already known from a ranking of candidates.
-        summaries = unit_summaries([(piece.chart, piece.trajectory) for piece in candidate],
-                                   length, known=[piece.summary for piece in candidate])
-        for piece, summary in zip(candidate, summaries):
-            piece.summary = summary
-        durations = _durations([(v1, v2) for v1, v2, _ in summaries], total, speed, yaw)
-        return durations, sum(unit / d for (_, _, unit), d in zip(summaries, durations))
-
     # Steps 2–5: unit-model segments. The search's deadline is on the search clock:
     # chart formulas compiled on their first use in this process (up to
     # COMPILE_ALLOWANCE seconds of them) do not use up the time limit (see .clock).
@@ -1301,10 +1300,10 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
                 and search_clock() <= deadline):
             pieces, reason = _compare_with_route(
                 pieces, reason, unit_start, unit_goal, length, deadline, bool(allow_fold),
-                scaled)
+                (total, speed, yaw))
 
-    # Step 6: time scaling.
-    durations, effort = scaled(pieces)
+    # Step 6: time scaling (:func:`_time_scaling`).
+    durations, effort = _time_scaling(pieces, length, total, speed, yaw)
     segments = []
     t = 0.0
     for piece, dur in zip(pieces, durations):

@@ -15,10 +15,10 @@ integrals and the solver's linear algebra are well conditioned. T*_k(1) = 1, so
 x(1) is the sum of the coefficients. :meth:`PolynomialControls.from_monomial`
 converts the paper's monomial controls (matlab-controls).
 
-The solver's end points, and their Jacobians up to :data:`NODE_LIMIT` points, are
-computed in an equivalent form, by the values of the same polynomials at
-Chebyshev–Lobatto points (:meth:`EndpointMap.propagate_at_nodes`): products there are
-products of values, and each quadrature is one fixed matrix.
+The solver's end points (up to :data:`VALUE_NODE_LIMIT` points) and their Jacobians
+(up to :data:`NODE_LIMIT` points) are computed in an equivalent form, by the values of
+the same polynomials at Chebyshev–Lobatto points (:meth:`EndpointMap.propagate_at_nodes`):
+products there are products of values, and each quadrature is one fixed matrix.
 
 Derivatives
 -----------
