@@ -12,6 +12,7 @@ import pytest
 from trailer_planner_ros.core import (ConfigurationError, PlanningError, UnreachableError,
                                       execute, plan)
 from trailer_planner_ros.core import planner as planner_module
+from trailer_planner_ros.core.clock import search_clock
 from trailer_planner_ros.core.planner import configuration_error
 from trailer_planner_ros.core.route import (STEERING_GAIN, LineTracking, MeanHeading,
                                             car_position, drive_forward, forward_curvature,
@@ -397,3 +398,110 @@ def test_a_motion_piece_whose_path_overflows_is_unreachable_not_a_bad_input(monk
     with pytest.raises(UnreachableError, match='leaves the chart numerically: KR coordinates '
                        'too large'):
         planner_module._motion_piece(a, b, 0.5, False, MeanHeading(), 1.0, True)
+
+
+# Case 24 of compare.py's three-trailer cases: no chain of charts plans it, and the
+# route's tracked middle drives tens of hitch lengths between straightened trains that are
+# a few hitch lengths apart.
+_LONG_MIDDLE = ([-0.10320228222094086, -0.0491407160839501, 0.8180655314529968,
+                 0.2807648013175441, -1.549456233212924, 0.02134009358197253],
+                [-0.11925662393651848, 0.011353635902818793, -0.6285093149613863,
+                 1.2090935885282128, -0.21435705379260273, -1.5772489317324279])
+_GENTLE_MIDDLE_REASON = 'straightening route: a gentle span between the straightened trains'
+
+
+def _tracked(result):
+    """Whether a route plan's middle is the tracked one (pieces driven onto the line)."""
+    return any('onto the line' in segment.reason for segment in result.segments)
+
+
+@pytest.mark.timeout(300)
+def test_the_gentle_route_plans_its_middle_as_one_gentle_span(monkeypatch):
+    start, goal = (np.array(v) for v in _LONG_MIDDLE)
+    result = plan(start, goal, mode='gentle', duration=1.0)
+    match = re.search(r'minimal mode but the middle \(forward [0-9.]+ hitch lengths from the '
+                      r'start, one gentle span of (\d+) segments? in the middle instead of '
+                      r'([0-9.]+) hitch lengths, ', result.reason)
+    assert match is not None, result.reason
+    middle = [s for s in result.segments if s.reason == _GENTLE_MIDDLE_REASON]
+    assert len(middle) == int(match.group(1))
+    assert not _tracked(result)
+    trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
+    assert configuration_error(trajectory.final, goal) <= 1e-7
+    # Without the gentle middle: the tracked one, of the travel the reason gave, and of
+    # more effort.
+    monkeypatch.setattr(planner_module, '_GENTLE_MIDDLE_TRAILERS', 0)
+    tracked = plan(start, goal, mode='gentle', duration=1.0)
+    assert _tracked(tracked)
+    assert f', {match.group(2)} in the middle, ' in tracked.reason
+    assert result.effort < 0.5 * tracked.effort
+
+
+@pytest.mark.timeout(300)
+def test_the_gentle_middle_is_kept_only_where_it_costs_less(monkeypatch):
+    start, goal = (np.array(v) for v in _LONG_MIDDLE)
+    original = planner_module._effort_at_one_second
+
+    def gentle_middle_costs_more(pieces, hitch_length):
+        if any(piece.reason == _GENTLE_MIDDLE_REASON for piece in pieces):
+            return math.inf
+        return original(pieces, hitch_length)
+
+    monkeypatch.setattr(planner_module, '_effort_at_one_second', gentle_middle_costs_more)
+    result = plan(start, goal, mode='gentle', duration=1.0)
+    assert _tracked(result)
+    assert 'gentle span' not in result.reason
+    assert not any(s.reason == _GENTLE_MIDDLE_REASON for s in result.segments)
+
+
+def test_the_minimal_route_never_plans_a_gentle_middle(monkeypatch):
+    start, goal = (np.array(v) for v in _LONG_MIDDLE)
+
+    def refuse(*_args):
+        raise AssertionError('the gentle middle was planned in minimal mode')
+
+    monkeypatch.setattr(planner_module, '_gentle_middle', refuse)
+    result = plan(start, goal, mode='minimal', duration=1.0)
+    assert result.reason.startswith('straightening route of ')
+    assert _tracked(result)
+
+
+def _failing_tracked_middle(monkeypatch):
+    """Make every span of the route's tracked middle (line tracking, the join) fail."""
+    original = planner_module._route_span_pieces
+
+    def pieces(span, *args, **kwargs):
+        if span[2] is None or isinstance(span[2], LineTracking):
+            raise UnreachableError('stand-in failure of the tracked middle')
+        return original(span, *args, **kwargs)
+
+    monkeypatch.setattr(planner_module, '_route_span_pieces', pieces)
+
+
+@pytest.mark.timeout(300)
+def test_the_gentle_middle_replaces_a_tracked_middle_that_fails(monkeypatch):
+    start, goal = (np.array(v) for v in _LONG_MIDDLE)
+    _failing_tracked_middle(monkeypatch)
+    result = plan(start, goal, mode='gentle', duration=1.0)
+    assert 'one gentle span of ' in result.reason
+    assert not _tracked(result)
+    assert configuration_error(result.segments[-1].configuration(
+        np.array(result.duration)), goal) <= 1e-9
+
+
+def test_a_route_whose_two_middles_fail_names_both(monkeypatch):
+    # The route alone: planned in full, the pair falls back to its chain of charts.
+    start, goal = (np.array(v) for v in _LONG_MIDDLE)
+    _failing_tracked_middle(monkeypatch)
+
+    def no_gentle_middle(a, b, hitch_length, deadline, allow_fold, failures):
+        failures.append('stand-in failure of the gentle middle')
+        return None
+
+    monkeypatch.setattr(planner_module, '_gentle_middle', no_gentle_middle)
+    with pytest.raises(UnreachableError, match=r'^span \d+ of \d+ \(forward from the start; '
+                       r'forward [0-9.]+ from the start, [0-9.]+ in the middle, [0-9.]+ from '
+                       r'the goal\): stand-in failure of the tracked middle; the gentle middle '
+                       r'failed too: stand-in failure of the gentle middle$'):
+        planner_module._plan_route(start, goal, 'gentle', 1.0, search_clock() + 60.0, False,
+                                   'a test')

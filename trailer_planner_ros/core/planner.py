@@ -37,7 +37,9 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    driven a little further along the line, and the plan follows the goal's motions
    backwards. Each piece of a motion is its own KR controls fitted by polynomials and
    corrected onto the exact end point (else halved along the motion, and at the last
-   planned like any span).
+   planned like any span). In the gentle mode (up to four trailers) the middle is also
+   planned as one gentle span between the straightened trains, and the route keeps the
+   middle of less effort.
 5c. **Gentle plans against the route.** In the gentle mode, a plan found in one chart
    or a chain of charts whose effort is high (above :data:`ROUTE_COMPARISON_EFFORT` at a
    duration of 1 s: gentle segments that graze chart boundaries) is compared with the
@@ -168,6 +170,16 @@ _ROUTE_MIDDLE_BUDGET = 8
 _TRACK_STEP = 2.0
 _TRACK_TOLERANCE = 1e-2
 _JOIN_DISTANCE = 4.0
+#: The gentle mode's middle of the route (:func:`_gentle_middle`): the most trailers it
+#: is tried for, the share of the time left it may use and the most spans of its chain.
+#: The tracked middle drives 25 to 51 hitch lengths for three and four trailers
+#: (compare.py), while the straightened trains are a few hitch lengths apart: on 12
+#: four-trailer cases of compare.py a gentle middle halved the route's effort or better
+#: in 6 (e.g. 3440 -> 548) and left 6 unchanged, at 0.5 to 3.7 s more CPU; on 6
+#: five-trailer pairs of the 500-pair benchmark it changed no plan, at 3 to 4 s more.
+_GENTLE_MIDDLE_TRAILERS = 4
+_GENTLE_MIDDLE_SHARE = 0.5
+_GENTLE_MIDDLE_SPANS = 2
 #: Largest distance (m, rad, unit model) of the straightening route's last piece's end
 #: from the goal before a correcting segment is tried (:func:`_plan_route` Step 4): a
 #: tenth of the plan's own :data:`GOAL_TOLERANCE`.
@@ -709,8 +721,12 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     a little further along that line, and the goal's train driven back.
     Step 3: each piece of a motion by :func:`_plan_forward_span` (the goal's motions run
     backwards), the joining span like a chain's span, all in minimal mode whatever
-    ``mode`` (``mode`` is unused: a route plan is not a least-effort plan, and its
-    reason says so). Step 4: the end. The last piece ends at φ(zb) to 1e-12 relative to
+    ``mode`` (:func:`_route_span_pieces`). Step 3b, in the gentle mode up to
+    :data:`_GENTLE_MIDDLE_TRAILERS` trailers: the middle planned once more as one gentle
+    span between the straightened trains (:func:`_gentle_middle`), a few hitch lengths
+    apart where the tracked middle drives tens; the route keeps the middle of less effort
+    (at a duration of 1 s, :func:`_effort_at_one_second`), and the gentle one where the
+    tracked one failed. Step 4: the end. The last piece ends at φ(zb) to 1e-12 relative to
     the largest KR coordinate of its two ends, which near a chart boundary can be large,
     while ψ can be steep at zb: two five-trailer plans of the 500-pair benchmark ended
     4.5e-9 and 3e-6 from the goal. So that piece is refused (and its span halved) where
@@ -737,42 +753,64 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     # The spans in order: pieces of motions (a, b, law, False, d) from a to b = a driven
     # forward by d under the law, or (a, b, law, True, d) from b back to a; and the
     # joining span (a, b, None, None, 0), a chain's span.
-    spans: list[_RouteSpan] = []
-    spans += [(a, b, straightening, False, _ROUTE_STEP)
-              for a, b in zip(ahead_a.points[:-1], ahead_a.points[1:])]
+    front: list[_RouteSpan] = [(a, b, straightening, False, _ROUTE_STEP)
+                               for a, b in zip(ahead_a.points[:-1], ahead_a.points[1:])]
     middle, travel = _route_middle(ahead_a.points[-1], ahead_b.points[-1], straightening)
-    spans += middle
-    spans += [(a, b, straightening, True, _ROUTE_STEP)
-              for a, b in zip(ahead_b.points[-2::-1], ahead_b.points[:0:-1])]
-    pieces: list[_Piece] = []
+    back: list[_RouteSpan] = [(a, b, straightening, True, _ROUTE_STEP)
+                              for a, b in zip(ahead_b.points[-2::-1], ahead_b.points[:0:-1])]
+    spans = front + middle + back
+    lengths = (f'forward {ahead_a.distance:g} from the start, {travel:g} in the middle, '
+               f'{ahead_b.distance:g} from the goal')
+    planned: list[list[_Piece]] = []
     failures: list[str] = []
-    for k, (a, b, law, reverse, distance) in enumerate(spans):
+    middle_failure = ''
+    gentle_middle = mode == 'gentle' and za.size - 3 <= _GENTLE_MIDDLE_TRAILERS
+    for k, span in enumerate(spans):
+        in_middle = len(front) <= k < len(front) + len(middle)
+        if middle_failure and in_middle:
+            planned.append([])
+            continue
         if search_clock() > deadline:
             raise UnreachableError(f'the time limit stopped the straightening route after '
                                    f'{k} of its {len(spans)} spans')
         try:
-            # Minimal mode whatever the plan's mode: the pieces of the motions follow a
-            # motion already, and gentle solves (seconds each for four trailers) did not
-            # fit in the 10 s limit (a comparison run with the middle in gentle mode
-            # planned none of 21 four-trailer cases).
-            if law is None or reverse is None:
-                if configuration_error(a, b) > 0.0:
-                    pieces += _plan_span(a, b, 'minimal', hitch_length, deadline, allow_fold,
-                                         [_ROUTE_MIDDLE_BUDGET], failures)
-            else:
-                added = _plan_forward_span(a, b, distance, reverse, law, _ROUTE_SPLITS,
-                                           'minimal', hitch_length, deadline, allow_fold,
-                                           failures, exact_end=k == len(spans) - 1)
-                for piece in added:
-                    piece.reason = piece.reason or _route_reason(law, reverse)
-                pieces += added
+            planned.append(_route_span_pieces(span, hitch_length, deadline, allow_fold,
+                                              failures, exact_end=k == len(spans) - 1))
         except UnreachableError as exc:
+            a, b, law, reverse, distance = span
             where = 'the join' if law is None else (
                 'backward to the goal' if reverse else 'forward from the start')
-            raise UnreachableError(f'span {k + 1} of {len(spans)} ({where}; forward '
-                                   f'{ahead_a.distance:g} from the start, {travel:g} in the '
-                                   f'middle, {ahead_b.distance:g} from the goal): '
-                                   f'{exc}') from None
+            message = f'span {k + 1} of {len(spans)} ({where}; {lengths}): {exc}'
+            if not (in_middle and gentle_middle):
+                raise UnreachableError(message) from None
+            # The gentle middle below may still replace the tracked one.
+            middle_failure = message
+            planned.append([])
+    forward = [piece for added in planned[:len(front)] for piece in added]
+    between = [piece for added in planned[len(front):len(front) + len(middle)]
+               for piece in added]
+    backward = [piece for added in planned[len(front) + len(middle):] for piece in added]
+    # Step 3b (gentle mode): one gentle span from the straightened start to the
+    # straightened goal, kept where the route with it costs less than with the tracked
+    # middle (or where that failed).
+    span_note = f'{len(spans)} spans in minimal mode'
+    middle_note = f'{travel:g} in the middle'
+    if gentle_middle:
+        direct = _gentle_middle(ahead_a.points[-1], ahead_b.points[-1], hitch_length,
+                                deadline, allow_fold, failures)
+        if direct is not None and (middle_failure or _effort_at_one_second(
+                forward + direct + backward, hitch_length) < _effort_at_one_second(
+                forward + between + backward, hitch_length)):
+            between, middle_failure = direct, ''
+            span_note = (f'{len(front) + 1 + len(back)} spans in minimal mode but the '
+                         f'middle')
+            middle_note = (f'one gentle span of {len(direct)} segment'
+                           f'{"s" if len(direct) > 1 else ""} in the middle instead of '
+                           f'{travel:g} hitch lengths')
+    if middle_failure:
+        raise UnreachableError(f'{middle_failure}; the gentle middle failed too: '
+                               f'{_short(failures[-1])}')
+    pieces = forward + between + backward
     # Step 4: a correcting span where the last piece's end misses zb (kept without it
     # where the correction fails but the miss is within _PIECE_END_TOLERANCE).
     # (ψ at the last piece's end is finite: its margin check evaluated it at s = 1.)
@@ -792,10 +830,60 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                                    f'and the span that would correct it failed: '
                                    f'{_short(failures[-1])}')
     law_note = '' if gain == STEERING_GAIN else f', steering gain {gain:g}'
-    return pieces, (f'straightening route of {len(spans)} spans in minimal mode{law_note} '
-                    f'(forward {ahead_a.distance:g} hitch lengths from the start, {travel:g} '
-                    f'in the middle, {ahead_b.distance:g} to the goal), {len(pieces)} segments, '
-                    f'because {because}')
+    return pieces, (f'straightening route of {span_note}{law_note} '
+                    f'(forward {ahead_a.distance:g} hitch lengths from the start, '
+                    f'{middle_note}, {ahead_b.distance:g} to the goal), {len(pieces)} '
+                    f'segments, because {because}')
+
+
+def _route_span_pieces(span: _RouteSpan, hitch_length: float, deadline: float,
+                       allow_fold: bool, failures: list[str], exact_end: bool
+                       ) -> list[_Piece]:
+    """Plan one span of the straightening route (Step 3 of :func:`_plan_route`)."""
+    a, b, law, reverse, distance = span
+    # Minimal mode whatever the plan's mode: the pieces of the motions follow a motion
+    # already, and gentle solves (seconds each for four trailers) did not fit in the
+    # 10 s limit (a comparison run with the tracked middle's pieces in gentle mode
+    # planned none of 21 four-trailer cases; the gentle middle of Step 3b is one span).
+    if law is None or reverse is None:
+        if not configuration_error(a, b) > 0.0:
+            return []
+        return _plan_span(a, b, 'minimal', hitch_length, deadline, allow_fold,
+                          [_ROUTE_MIDDLE_BUDGET], failures)
+    added = _plan_forward_span(a, b, distance, reverse, law, _ROUTE_SPLITS, 'minimal',
+                               hitch_length, deadline, allow_fold, failures,
+                               exact_end=exact_end)
+    for piece in added:
+        piece.reason = piece.reason or _route_reason(law, reverse)
+    return added
+
+
+def _gentle_middle(a: np.ndarray, b: np.ndarray, hitch_length: float, deadline: float,
+                   allow_fold: bool, failures: list[str]) -> list[_Piece] | None:
+    """Plan the straightening route's middle gently, or return None (Step 3b of _plan_route).
+
+    From the straightened start a to the straightened goal b (a few hitch lengths apart,
+    every hitch angle within :data:`_ROUTE_STRAIGHT`) as a chain's span of at most
+    :data:`_GENTLE_MIDDLE_SPANS` spans in the gentle mode, within
+    :data:`_GENTLE_MIDDLE_SHARE` of the time left. Failures are appended to
+    ``failures``.
+    """
+    now = search_clock()
+    share_deadline = now + _GENTLE_MIDDLE_SHARE * max(deadline - now, 0.0)
+    try:
+        pieces = _plan_span(a, b, 'gentle', hitch_length, share_deadline, allow_fold,
+                            [_GENTLE_MIDDLE_SPANS], failures)
+    except UnreachableError as exc:
+        failures.append(str(exc))
+        return None
+    for piece in pieces:
+        piece.reason = 'straightening route: a gentle span between the straightened trains'
+    return pieces
+
+
+def _effort_at_one_second(pieces: list[_Piece], hitch_length: float) -> float:
+    """Return the effort ∫(v1² + v2²) dt of the pieces timed to 1 s in all (step 6)."""
+    return _time_scaling(pieces, hitch_length, 1.0, None, None)[1]
 
 
 def _end_miss(chart: Chart, trajectory: KRTrajectory, target: np.ndarray) -> float:
