@@ -240,6 +240,28 @@ _COSTLY_GENTLE = ([0.3533404455328846, 0.4675226424158081, 0.6593222285600888,
 _NUMBER = r'([0-9.e+]+)'
 
 
+# Case 6 of compare.py's three-trailer cases: its gentle plan from a chain of charts costs
+# a few hundred at T = 1 s, below the threshold of 1000 that held before the route's
+# gentle middle, and above the route's.
+_MODERATE_GENTLE = ([0.10296288898730954, 0.13477710079250715, 0.8021339258644451,
+                     1.9464038240355461, 2.092869329118415, 1.9763363123145794],
+                    [-0.9245750165259534, -0.37860058621988113, -0.05922002929717474,
+                     0.35366820255594744, 2.350108738035063, 2.752659898990314])
+
+
+@pytest.mark.timeout(120)
+def test_a_gentle_plan_of_a_few_hundred_gives_way_to_a_cheaper_route():
+    start, goal = (np.array(v) for v in _MODERATE_GENTLE)
+    first = plan(start, goal, mode='gentle', duration=1.0, route=False)
+    assert planner_module.ROUTE_COMPARISON_EFFORT < first.effort < 1000.0
+    result = plan(start, goal, mode='gentle', duration=1.0)
+    assert 'one gentle span of ' in result.reason
+    assert result.reason.endswith(f'; the route has effort {result.effort:.4g}')
+    assert result.effort < 0.8 * first.effort
+    trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
+    assert configuration_error(trajectory.final, goal) <= 1e-7
+
+
 @pytest.mark.timeout(120)
 def test_a_costly_gentle_plan_gives_way_to_a_cheaper_route():
     start, goal = (np.array(v) for v in _COSTLY_GENTLE)
@@ -247,8 +269,9 @@ def test_a_costly_gentle_plan_gives_way_to_a_cheaper_route():
     assert first.effort > planner_module.ROUTE_COMPARISON_EFFORT
     result = plan(start, goal, mode='gentle', duration=1.0)
     assert result.reason.startswith('straightening route of ')
+    threshold = f'{planner_module.ROUTE_COMPARISON_EFFORT:g}'
     match = re.search(rf'because the gentle plan \((.*)\) has effort {_NUMBER} \({_NUMBER} '
-                      rf'at 1 s, more than 1000\); the route has effort {_NUMBER}$',
+                      rf'at 1 s, more than {threshold}\); the route has effort {_NUMBER}$',
                       result.reason)
     assert match is not None, result.reason
     assert match.group(1) == first.reason

@@ -1182,10 +1182,13 @@ def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
 #: Effort of a gentle plan found in the charts (one chart or a chain), at a duration of
 #: 1 s (its effort times its duration, which time scaling leaves unchanged), above which
 #: the gentle mode plans the straightening route too and keeps the plan of less effort.
-#: On the 500-pair benchmark no route plan cost less than 959 at T = 1 s (three
-#: trailers; 1470 for four, 2285 for five), and 50 of the 92 three-trailer plans in the
-#: charts cost more than 3000 (up to 8e5: gentle segments that graze chart boundaries).
-ROUTE_COMPARISON_EFFORT = 1000.0
+#: Before the route's gentle middle (:func:`_gentle_middle`) no route plan of the
+#: 500-pair benchmark cost less than 959 at T = 1 s, and the threshold was 1000; with it,
+#: the least route efforts in compare.py were 289, 248 and 447 for two, three and four
+#: trailers, and on six three-trailer plans from the charts of 375 to 653 the route cost
+#: less in three (653 -> 361, 465 -> 312, 375 -> 268) and more in three (435 -> 844,
+#: 475 -> 3683, 457 -> 902).
+ROUTE_COMPARISON_EFFORT = 250.0
 
 
 def _time_scaling(pieces: list[_Piece], hitch_length: float, total: float | None,
