@@ -528,3 +528,23 @@ def test_a_route_whose_two_middles_fail_names_both(monkeypatch):
                        r'failed too: stand-in failure of the gentle middle$'):
         planner_module._plan_route(start, goal, 'gentle', 1.0, search_clock() + 60.0, False,
                                    'a test')
+
+
+@pytest.mark.parametrize('error', [np.linalg.LinAlgError('singular matrix'),
+                                   ConfigurationError('the velocity overflows')])
+def test_a_gentle_middle_that_raises_leaves_the_tracked_middle(monkeypatch, error):
+    # The route alone, its gentle solves replaced by a failure other than UnreachableError.
+    start, goal = (np.array(v) for v in _LONG_MIDDLE)
+    original = planner_module._plan_span
+
+    def span(za, zb, mode, *args):
+        if mode == 'gentle':
+            raise error
+        return original(za, zb, mode, *args)
+
+    monkeypatch.setattr(planner_module, '_plan_span', span)
+    pieces, reason = planner_module._plan_route(start, goal, 'gentle', 1.0,
+                                                search_clock() + 60.0, False, 'a test')
+    assert re.search(r', [0-9.]+ in the middle, ', reason), reason
+    assert 'gentle span' not in reason
+    assert any('onto the line' in piece.reason for piece in pieces)

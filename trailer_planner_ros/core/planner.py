@@ -798,9 +798,15 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     if gentle_middle:
         direct = _gentle_middle(ahead_a.points[-1], ahead_b.points[-1], hitch_length,
                                 deadline, allow_fold, failures)
-        if direct is not None and (middle_failure or _effort_at_one_second(
-                forward + direct + backward, hitch_length) < _effort_at_one_second(
-                forward + between + backward, hitch_length)):
+        try:
+            direct_effort = math.inf if direct is None else _effort_at_one_second(
+                forward + direct + backward, hitch_length)
+        except (TrailerPlannerError, np.linalg.LinAlgError) as exc:
+            failures.append(f'the route with the gentle middle: {exc}')
+            direct_effort = math.inf
+        if direct is not None and math.isfinite(direct_effort) and (
+                middle_failure or direct_effort < _effort_at_one_second(
+                    forward + between + backward, hitch_length)):
             between, middle_failure = direct, ''
             span_note = (f'{len(front) + 1 + len(back)} spans in minimal mode but the '
                          f'middle')
@@ -873,8 +879,9 @@ def _gentle_middle(a: np.ndarray, b: np.ndarray, hitch_length: float, deadline: 
     try:
         pieces = _plan_span(a, b, 'gentle', hitch_length, share_deadline, allow_fold,
                             [_GENTLE_MIDDLE_SPANS], failures)
-    except UnreachableError as exc:
-        failures.append(str(exc))
+    except (TrailerPlannerError, np.linalg.LinAlgError) as exc:
+        # Any failure, an overflowing path too, leaves the tracked middle in place.
+        failures.append(str(exc) or type(exc).__name__)
         return None
     for piece in pieces:
         piece.reason = 'straightening route: a gentle span between the straightened trains'
