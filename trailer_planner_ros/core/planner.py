@@ -777,7 +777,7 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
             planned.append(_route_span_pieces(span, hitch_length, deadline, allow_fold,
                                               failures, exact_end=k == len(spans) - 1))
         except UnreachableError as exc:
-            a, b, law, reverse, distance = span
+            law, reverse = span[2], span[3]
             where = 'the join' if law is None else (
                 'backward to the goal' if reverse else 'forward from the start')
             message = f'span {k + 1} of {len(spans)} ({where}; {lengths}): {exc}'
@@ -798,15 +798,10 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     if gentle_middle:
         direct = _gentle_middle(ahead_a.points[-1], ahead_b.points[-1], hitch_length,
                                 deadline, allow_fold, failures)
-        try:
-            direct_effort = math.inf if direct is None else _effort_at_one_second(
-                forward + direct + backward, hitch_length)
-        except (TrailerPlannerError, np.linalg.LinAlgError) as exc:
-            failures.append(f'the route with the gentle middle: {exc}')
-            direct_effort = math.inf
-        if direct is not None and math.isfinite(direct_effort) and (
-                middle_failure or direct_effort < _effort_at_one_second(
-                    forward + between + backward, hitch_length)):
+        tracked_effort = math.inf if middle_failure else _effort_at_one_second(
+            forward + between + backward, hitch_length)
+        if direct is not None and _effort_at_one_second(
+                forward + direct + backward, hitch_length) < tracked_effort:
             between, middle_failure = direct, ''
             span_note = (f'{len(front) + 1 + len(back)} spans in minimal mode but the '
                          f'middle')
@@ -889,8 +884,14 @@ def _gentle_middle(a: np.ndarray, b: np.ndarray, hitch_length: float, deadline: 
 
 
 def _effort_at_one_second(pieces: list[_Piece], hitch_length: float) -> float:
-    """Return the effort ∫(v1² + v2²) dt of the pieces timed to 1 s in all (step 6)."""
-    return _time_scaling(pieces, hitch_length, 1.0, None, None)[1]
+    """Return the effort ∫(v1² + v2²) dt of the pieces timed to 1 s in all (step 6).
+
+    inf where it cannot be evaluated (a path that overflows).
+    """
+    try:
+        return _time_scaling(pieces, hitch_length, 1.0, None, None)[1]
+    except (TrailerPlannerError, np.linalg.LinAlgError):
+        return math.inf
 
 
 def _end_miss(chart: Chart, trajectory: KRTrajectory, target: np.ndarray) -> float:
@@ -1244,8 +1245,8 @@ def _compare_with_route(
     ``timing`` is the plan's (duration, max_speed, max_yaw_rate); the efforts compared
     are those of :func:`_time_scaling`, as each plan will be timed (∫(v1² + v2²) dt at
     each plan's own duration: with velocity limits the longer plan is also the slower
-    one). A plan whose effort
-    times duration is at most :data:`ROUTE_COMPARISON_EFFORT` is returned at once.
+    one). A plan whose effort times duration is at most :data:`ROUTE_COMPARISON_EFFORT`
+    is returned at once.
     Otherwise the straightening route is planned in the time left
     (:func:`_route_with_gains`), and the plan of less effort is returned, the route's
     with a reason that gives both efforts. The first plan is kept when the route fails
