@@ -324,11 +324,12 @@ def test_the_gentle_comparison_keeps_the_plan_of_less_effort(monkeypatch, factor
     # The comparison on a plan below the threshold (threshold lowered to 0), against a
     # route that fails (None), overflows, costs more (inf) or costs less: the plan's own
     # pieces stand in for the route's, their efforts scaled.
-    first = plan(*_FIGURE_1, mode='gentle', duration=1.0)
+    # Not warped: the stand-in scales the efforts of the summaries.
+    first = plan(*_FIGURE_1, mode='gentle', duration=1.0, time_warp=False)
     monkeypatch.setattr(planner_module, 'ROUTE_COMPARISON_EFFORT', 0.0)
     asked = []
     _stand_in_route(monkeypatch, factor, asked)
-    result = plan(*_FIGURE_1, mode='gentle', duration=1.0)
+    result = plan(*_FIGURE_1, mode='gentle', duration=1.0, time_warp=False)
     assert asked == [f'the gentle plan ({first.reason}) has effort {first.effort:.4g} '
                      f'({first.effort:.4g} at 1 s, more than 0)']
     if kept == 'first':
@@ -344,12 +345,12 @@ def test_the_gentle_comparison_keeps_the_plan_of_less_effort(monkeypatch, factor
 def test_the_comparison_threshold_is_on_the_effort_at_one_second(monkeypatch, duration):
     # Effort times duration does not depend on the duration: with the threshold at half
     # of it, the plan is compared at any duration (at 4 s its effort alone is below).
-    first = plan(*_FIGURE_1, mode='gentle', duration=duration)
+    first = plan(*_FIGURE_1, mode='gentle', duration=duration, time_warp=False)
     at_one_second = first.effort * duration
     monkeypatch.setattr(planner_module, 'ROUTE_COMPARISON_EFFORT', 0.5 * at_one_second)
     asked = []
     _stand_in_route(monkeypatch, 0.5, asked)
-    result = plan(*_FIGURE_1, mode='gentle', duration=duration)
+    result = plan(*_FIGURE_1, mode='gentle', duration=duration, time_warp=False)
     assert asked == [f'the gentle plan ({first.reason}) has effort {first.effort:.4g} '
                      f'({at_one_second:.4g} at 1 s, more than {0.5 * at_one_second:g})']
     assert result.effort == pytest.approx(0.5 * first.effort, rel=1e-12)

@@ -166,14 +166,14 @@ def test_candidate_summaries_are_the_summaries_and_isolate_an_overflow(monkeypat
     # A path whose psi overflows (stand-in: its evaluation raises as psi would): inf
     # for it, the others unchanged.
     import trailer_planner_ros.core.segment as segment_module
-    commands_many = segment_module._commands_many
+    commands_many = segment_module.unit_commands_many
 
     def overflowing(members, grids):
         if any(trajectory is candidates[1][0] for _, trajectory in members):
             raise ConfigurationError('KR coordinates too large: psi overflows')
         return commands_many(members, grids)
 
-    monkeypatch.setattr(segment_module, '_commands_many', overflowing)
+    monkeypatch.setattr(segment_module, 'unit_commands_many', overflowing)
     mixed = planner._candidate_summaries(chart, candidates, 1.3)
     assert mixed[1] == (math.inf, math.inf, math.inf)
     assert mixed[0] == pytest.approx(alone[0], rel=1e-13)
@@ -187,13 +187,13 @@ def test_unit_summaries_skip_known_summaries_and_refuse_bad_lengths(monkeypatch)
     full = unit_summaries(items, 1.0)
     calls = []
     import trailer_planner_ros.core.segment as segment_module
-    commands_many = segment_module._commands_many
+    commands_many = segment_module.unit_commands_many
 
     def counted(members, grids):
         calls.append(len(members))
         return commands_many(members, grids)
 
-    monkeypatch.setattr(segment_module, '_commands_many', counted)
+    monkeypatch.setattr(segment_module, 'unit_commands_many', counted)
     partial = unit_summaries(items, 1.0, known=[(1.0, 2.0, 3.0), None, None])
     monkeypatch.undo()
     assert partial[0] == (1.0, 2.0, 3.0) and partial[1:] == full[1:]

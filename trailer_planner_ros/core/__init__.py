@@ -15,6 +15,7 @@ from .plan import Crossing, Plan, Samples
 from .planner import GOAL_TOLERANCE, MAX_CLOSED_LOOP_GAIN, MODES, plan, select_chart
 from .segment import Segment
 from .sensitivity import closed_loop_gain, segment_sensitivity
+from .warp import TimeWarp
 
 __all__ = [
     'compile_seconds', 'search_clock',
@@ -25,5 +26,5 @@ __all__ = [
     'execute', 'Trajectory', 'simulate', 'simulate_commands', 'vector_fields', 'velocity',
     'Pattern', 'SINGULAR_TOLERANCE', 'validate_configuration',
     'Crossing', 'Plan', 'Samples', 'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN', 'MODES', 'plan',
-    'select_chart', 'Segment', 'closed_loop_gain', 'segment_sensitivity',
+    'select_chart', 'Segment', 'closed_loop_gain', 'segment_sensitivity', 'TimeWarp',
 ]

@@ -101,10 +101,19 @@ def execute(plan: Plan, closed_loop: bool = True, rtol: float = 1e-12, atol: flo
             def rhs(t: float, q: np.ndarray, seg=segment) -> np.ndarray:
                 v1, v2 = seg.commands(np.array(t))
                 return raw_velocity(q, float(v1), float(v2), length)
+        # A warped segment is integrated between the times of its warp's knots, where
+        # the pace w' has kinks that an integrator of high order should not step over.
         t_eval = np.linspace(segment.t_start, segment.t_end, samples)
-        t, y = integrate(rhs, (segment.t_start, segment.t_end), z, t_eval, rtol, atol, step,
-                         what=f'integration of segment at t = {segment.t_start:.3g} s')
-        z = y[:, -1].copy()
-        times.append(t[1:])
-        states.append(y.T[1:])
+        breaks = [segment.t_start, segment.t_end] if segment.warp is None else \
+            list(segment.t_start + segment.warp.tau * segment.duration)
+        breaks[-1] = segment.t_end
+        what = f'integration of segment at t = {segment.t_start:.3g} s'
+        for a, b in zip(breaks[:-1], breaks[1:]):
+            inside = t_eval[(t_eval > a) & (t_eval <= b)]
+            t, y = integrate(rhs, (a, b), z, np.unique(np.concatenate([[a], inside, [b]])),
+                             rtol, atol, step, what)
+            z = y[:, -1].copy()
+            keep = np.isin(t, inside)
+            times.append(t[keep])
+            states.append(y.T[keep])
     return Trajectory(np.concatenate(times), np.concatenate(states))

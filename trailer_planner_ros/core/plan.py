@@ -250,6 +250,7 @@ class Plan:
                 'u1': [float(v) for v in seg.coefficients[0]],
                 'u2': [float(v) for v in seg.coefficients[1]],
                 'basis': 'shifted-chebyshev',
+                'time_warp': seg.warp.to_dict() if seg.warp is not None else None,
                 'method': seg.method,
                 'reason': seg.reason,
             } for seg in self.segments],

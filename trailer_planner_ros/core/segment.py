@@ -2,9 +2,11 @@
 
 A segment is planned on the paper's unit-hitch model over normalised time s ∈ [0, 1]
 (§4: u1 polynomial, u2 polynomial, x(s) by quadratures); it executes over physical
-time t ∈ [t_start, t_start + duration] with s = (t − t_start) / duration. The system is
-driftless, so a plan on [0, 1] executes on [0, T] with the commands divided by T; a hitch
-length L scales positions and the speed by L (see :mod:`.model`).
+time t ∈ [t_start, t_start + duration] with s = (t − t_start) / duration, or with
+s = w((t − t_start) / duration) for a time warp w (:mod:`.warp`). The system is
+driftless, so a plan on [0, 1] executes on [0, T] with the commands divided by T (and
+multiplied by w'); a hitch length L scales positions and the speed by L (see
+:mod:`.model`).
 """
 
 from __future__ import annotations
@@ -22,9 +24,11 @@ from .chart import Chart, psi_feedback_many
 from .errors import ConfigurationError, PlanningError
 from .quadrature import KRTrajectory, kr_trajectory
 from .solver import TOLERANCE, project_to_endpoint
+from .warp import TimeWarp
 
 __all__ = ['Segment', 'adaptive_rule', 'adaptive_rules', 'first_round_points', 'gauss_nodes',
-           'unit_commands', 'unit_effort', 'unit_summaries',
+           'unit_commands', 'unit_effort', 'unit_commands_many', 'unit_summaries',
+           'warped_efforts',
            'REANCHOR_ITERATIONS', 'REANCHOR_FALLBACK_TOLERANCE', 'REANCHOR_UNDAMPED_STEPS']
 
 #: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
@@ -245,6 +249,31 @@ def unit_commands(chart: Chart, trajectory: KRTrajectory, s: np.ndarray
 #: as six and twelve (1e-15 against a 1e-13 reference) in one round fewer, 1.15 times
 #: faster.
 EFFORT_PANELS, EFFORT_NODES = 32, 8
+#: Gauss–Legendre nodes per knot interval of a warped segment's effort
+#: (:func:`warped_efforts`).
+WARPED_EFFORT_NODES = 4
+
+
+def warped_efforts(items: Sequence[tuple[Chart, KRTrajectory, TimeWarp]],
+                   hitch_length: float) -> list[float]:
+    """Return the unit efforts of warped segments, evaluated together.
+
+    ∫_0^1 (ṽ1² + L² ṽ2²)(w(τ)) w'(τ)² dτ for each (chart, trajectory, warp), by
+    :data:`WARPED_EFFORT_NODES`-point Gauss–Legendre on each knot interval of the warp,
+    where the integrand is smooth and nearly constant (:mod:`.warp`); one compiled pass
+    per chart pattern.
+    """
+    nodes, weights = _legendre_rule(WARPED_EFFORT_NODES)
+    grids, rates, quadrature = [], [], []
+    for _, _, warp in items:
+        left, width = warp.tau[:-1, None], np.diff(warp.tau)[:, None]
+        tau = (left + 0.5 * width * (nodes[None, :] + 1.0)).reshape(-1)
+        grids.append(warp(tau))
+        rates.append(warp.rate(tau))
+        quadrature.append((0.5 * width * weights[None, :]).reshape(-1))
+    values = unit_commands_many([(chart, trajectory) for chart, trajectory, _ in items], grids)
+    return [float(np.sum(w * (v1 ** 2 + (hitch_length * v2) ** 2) * rate ** 2))
+            for (v1, v2), rate, w in zip(values, rates, quadrature)]
 
 
 def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.0,
@@ -262,8 +291,8 @@ def unit_effort(chart: Chart, trajectory: KRTrajectory, hitch_length: float = 1.
                          nodes=EFFORT_NODES, first_values=first_values)[0]
 
 
-def _commands_many(items: Sequence[tuple[Chart, KRTrajectory]], grids: Sequence[np.ndarray]
-                   ) -> list[tuple[np.ndarray, np.ndarray]]:
+def unit_commands_many(items: Sequence[tuple[Chart, KRTrajectory]],
+                       grids: Sequence[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
     """Return (ṽ1, ṽ2) of every item at its grid, one compiled pass per chart pattern.
 
     Equal to :func:`unit_commands` item by item; an item whose path overflows is
@@ -341,7 +370,7 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
     grid = np.concatenate([first, [0.0, 1.0]])
     # Step 1: every segment on the first-round points and the ends, in one pass each
     # pattern; the effort's first round and the peaks' starting grid.
-    values = _commands_many(members, [grid] * len(members))
+    values = unit_commands_many(members, [grid] * len(members))
     best_s: list[list[float]] = []
     best: list[list[float]] = []
     firsts: list = []
@@ -387,8 +416,8 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
                 own.append(effort_grids[i])
             parts.append(own)
         rows = [i for i in range(len(members)) if parts[i]]
-        commands = _commands_many([members[i] for i in rows],
-                                  [np.concatenate(parts[i]) for i in rows])
+        commands = unit_commands_many([members[i] for i in rows],
+                                      [np.concatenate(parts[i]) for i in rows])
         by_row = dict(zip(rows, commands))
         skip = 2 * points if zooms is not None else 0  # (each row's zoom points first)
         if zooms is not None:
@@ -404,7 +433,7 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
                              first_values=[firsts[i] for i in unknown])
     while zoom['rounds'] < 3:  # the zooms the efforts' rounds did not carry
         zooms = zoom_grids()
-        absorb(zooms, _commands_many(members, [np.concatenate(pair) for pair in zooms]))
+        absorb(zooms, unit_commands_many(members, [np.concatenate(pair) for pair in zooms]))
     for i, (value, _, _) in zip(unknown, results):
         wanted[todo[i]] = value
     for i, k in enumerate(todo):
@@ -435,13 +464,17 @@ class Segment:
     origin : tuple of float
         Position (m) of the unit model's origin: the model is invariant under
         translations of ξ, so planning is done relative to the start.
+    warp : TimeWarp or None
+        The pace along the path: s = w(τ), τ = (t − t_start) / duration; None for
+        s = τ (the polynomial controls in time, as in the paper).
 
     Raises
     ------
     ConfigurationError
-        ``chart`` or ``trajectory`` of the wrong type, their dimensions differ, or
-        ``t_start``, ``duration``, ``hitch_length`` or the end time are not finite
-        numbers (``duration`` and ``hitch_length`` > 0), or ``duration`` is subnormal.
+        ``chart``, ``trajectory`` or ``warp`` of the wrong type, their dimensions
+        differ, or ``t_start``, ``duration``, ``hitch_length`` or the end time are not
+        finite numbers (``duration`` and ``hitch_length`` > 0), or ``duration`` is
+        subnormal.
     """
 
     chart: Chart
@@ -452,11 +485,15 @@ class Segment:
     reason: str
     method: str
     origin: tuple[float, float] = (0.0, 0.0)
+    warp: TimeWarp | None = None
 
     def __post_init__(self) -> None:
         """Check the types, the time interval and the hitch length."""
         if not isinstance(self.chart, Chart) or not isinstance(self.trajectory, KRTrajectory):
             raise ConfigurationError('a segment needs a Chart and a KRTrajectory')
+        if self.warp is not None and not isinstance(self.warp, TimeWarp):
+            raise ConfigurationError(f'a segment\'s warp must be a TimeWarp or None, got '
+                                     f'{type(self.warp).__name__}')
         if len(self.trajectory.singular) != self.chart.trailers:
             raise ConfigurationError(f'trajectory has {len(self.trajectory.singular)} joints, '
                                      f'the chart {self.chart.trailers}')
@@ -550,11 +587,26 @@ class Segment:
                     raise
         return replace(self, trajectory=kr_trajectory(flags, p, controls))
 
-    def local_time(self, t: ArrayLike) -> np.ndarray:
-        """Return the normalised time s = (t − t_start) / duration, clipped to [0, 1]."""
+    def unit_time(self, t: ArrayLike) -> np.ndarray:
+        """Return τ = (t − t_start) / duration, clipped to [0, 1]."""
         if isinstance(t, float):  # one time (the closed loop): without numpy's overhead
             return np.float64(min(max((t - self.t_start) / self.duration, 0.0), 1.0))
         return np.clip((np.asarray(t, dtype=float) - self.t_start) / self.duration, 0.0, 1.0)
+
+    def local_time(self, t: ArrayLike) -> np.ndarray:
+        """Return the path's normalised time s = w(τ) (τ without a warp) at times t (s)."""
+        tau = self.unit_time(t)
+        if self.warp is None:
+            return tau
+        if tau.ndim == 0:
+            return np.asarray(self.warp.at(float(tau))[0])
+        return self.warp(tau)
+
+    def _pace(self, t: ArrayLike) -> np.ndarray:
+        """Return ds/dt = w'(τ) / duration at times t (1 / duration without a warp)."""
+        if self.warp is None:
+            return np.full(np.shape(t), 1.0 / self.duration)
+        return self.warp.rate(self.unit_time(t)) / self.duration
 
     def to_physical(self, zeta_unit: np.ndarray) -> np.ndarray:
         """Convert unit-model configurations to physical ones (positions times L)."""
@@ -584,8 +636,8 @@ class Segment:
         s = np.atleast_1d(self.local_time(t))
         _, v1, v2 = unit_commands(self.chart, self.trajectory, s)
         shape = np.shape(t)
-        return ((v1 / self.duration).reshape(shape),
-                (v2 * self.hitch_length / self.duration).reshape(shape))
+        pace = np.reshape(self._pace(t), -1)
+        return ((v1 * pace).reshape(shape), (v2 * self.hitch_length * pace).reshape(shape))
 
     def feedback_commands(self, t: float, zeta: np.ndarray, check: bool = True
                           ) -> tuple[float, float]:
@@ -602,24 +654,45 @@ class Segment:
             The measured configuration is outside this segment's chart.
         """
         # One point: plain floats (PolynomialControls.at, Chart.commands_at).
-        u1, u2 = self.trajectory.controls.at(float(self.local_time(float(t))))
+        tau = float(self.unit_time(float(t)))
+        s, rate = (tau, 1.0) if self.warp is None else self.warp.at(tau)
+        u1, u2 = self.trajectory.controls.at(s)
         z = self.to_unit(np.asarray(zeta, dtype=float)).tolist()
         v1, v2 = self.chart.commands_at(z, u1, u2, check=check)
-        return v1 / self.duration, v2 * self.hitch_length / self.duration
+        pace = rate / self.duration
+        return v1 * pace, v2 * self.hitch_length * pace
 
     def unit_effort(self) -> float:
-        """Return ∫_0^1 (ṽ1² + L² ṽ2²) ds on the unit model (adaptive Gauss–Legendre, 1e-8)."""
-        return unit_effort(self.chart, self.trajectory, self.hitch_length)
+        """Return ∫_0^1 (ṽ1² + L² ṽ2²)(w(τ)) w'(τ)² dτ on the unit model.
+
+        Without a warp ∫_0^1 (ṽ1² + L² ṽ2²) ds (adaptive Gauss–Legendre, 1e-8); with one,
+        :func:`warped_efforts`.
+        """
+        if self.warp is None:
+            return unit_effort(self.chart, self.trajectory, self.hitch_length)
+        return warped_efforts([(self.chart, self.trajectory, self.warp)], self.hitch_length)[0]
 
     def effort(self) -> float:
         """Return the physical effort ∫ (v1² + v2²) dt over the segment."""
         return self.unit_effort() / self.duration
 
     def peak_unit_commands(self) -> tuple[float, float]:
-        """Return max |ṽ1| and max |L ṽ2| over the segment (unit time, :func:`unit_summaries`)."""
-        # (a known effort, 0, so that none is computed)
-        return unit_summaries([(self.chart, self.trajectory)], self.hitch_length,
-                              [0.0])[0][:2]
+        """Return max |ṽ1| and max |L ṽ2| over the segment (unit time).
+
+        Without a warp by :func:`unit_summaries`; with one, on eight points per knot
+        interval of the warp and its knots (the warped commands vary little there).
+        """
+        if self.warp is None:
+            # (a known effort, 0, so that none is computed)
+            return unit_summaries([(self.chart, self.trajectory)], self.hitch_length,
+                                  [0.0])[0][:2]
+        left, width = self.warp.tau[:-1, None], np.diff(self.warp.tau)[:, None]
+        tau = np.concatenate([(left + width * np.linspace(0.0, 1.0, 9)[None, :-1]).reshape(-1),
+                              [1.0]])
+        _, v1, v2 = unit_commands(self.chart, self.trajectory, self.warp(tau))
+        rate = self.warp.rate(tau)
+        return (float(np.max(np.abs(v1) * rate)),
+                float(np.max(np.abs(v2) * rate)) * self.hitch_length)
 
     def min_margin(self, samples: int = 257) -> tuple[float, float, int]:
         """Return the smallest chart margin along the segment, refined where it shrinks.
@@ -676,7 +749,8 @@ class Segment:
         for k, joint in zip(ks.tolist(), joints.tolist()):
             root = self._crossing(joint, float(s[k]), float(s[k + 1]), float(g[k, joint]),
                                   float(g[k + 1, joint]))
-            out.append((joint + 1, self.t_start + root * self.duration))
+            tau = root if self.warp is None else self.warp.inverse(root)
+            out.append((joint + 1, self.t_start + tau * self.duration))
         return sorted(out, key=lambda item: item[1])
 
     def _crossing(self, joint: int, lo: float, hi: float, g_lo: float, g_hi: float
