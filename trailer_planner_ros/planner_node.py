@@ -11,13 +11,18 @@ simulated time with ``use_sim_time``). For the period starting at stamp t_k the 
 predicts the configuration at t_k + dt/2 from the latest measurement (integrating the
 model under the commands it has sent since the measurement's stamp) and evaluates the
 plan's inverse feedback there (``Plan.feedback_commands``): a midpoint rule, so the
-sampled loop stays second-order accurate. When the configuration predicted at t_k
-leaves the plan by more than ``replan_threshold``, or leaves the plan's chart, the node
-stops (zero velocity from t_k on; the system is driftless, so it stays where it is) and
-replans from there to the same goal. ``~/plan`` and a new ``goal`` while executing
-preempt the same way: stop, then plan from the stopped configuration. When the latest
-configuration is older than ``stale_timeout`` (node time or wall time) the node
-commands zero velocity and reports ``failed``.
+sampled loop stays second-order accurate. The node keeps its own plan time: where those
+commands would exceed ``max_speed`` or ``max_yaw_rate`` (a gentle plan runs at one limit
+or the other all along, and the feedback's correction adds to it), it advances along
+the plan more slowly and scales the commands by the same factor (the same path: the
+system is driftless), so cmd_vel stays within the limits (down to ``MIN_PACE``). When
+the configuration predicted at t_k leaves the plan by more than ``replan_threshold``, or
+leaves the plan's chart, the node stops (zero velocity from t_k on; the system is
+driftless, so it stays where it is) and replans from there to the same goal.
+``~/plan`` and a new ``goal`` while executing preempt the same way: stop, then plan from
+the stopped configuration. When the latest configuration is older than
+``stale_timeout`` (node time or wall time) the node commands zero velocity and reports
+``failed``.
 
 Threads. Every callback is short, so the node runs under a single-threaded executor
 (rclpy's multi-threaded executor costs milliseconds per callback in Python). Planning
@@ -80,6 +85,11 @@ MAX_REPLANS = 50
 MAX_CORRECTIONS = 5
 #: Shortest automatic replan, in command periods (short plans track poorly).
 MIN_REPLAN_PERIODS = 200
+#: Slowest pace along the plan when a command is scaled into the velocity limits (see
+#: the module docstring): below it the command exceeds the limits instead of the
+#: maneuver stalling (a feedback that large means a deviation that the replan threshold
+#: catches).
+MIN_PACE = 0.1
 #: Command history kept for prediction.
 HISTORY = 256
 #: Rate of the wall-clock watchdog in Hz.
@@ -127,6 +137,8 @@ class _Execution:
     settle_stamp: Optional[int] = None
     t0_ns: Optional[int] = None
     last_k: int = -1
+    plan_time: float = 0.0  # plan time (s) at the start of the next command period
+    pace: float = 1.0  # plan time per node time of the last command
     hold: bool = False
     hold_reason: str = ''
     replan_wanted: bool = False
@@ -524,6 +536,7 @@ class TrailerPlannerNode(Node):
                 ex_reason = ''
             if k == ex.last_k:
                 return  # the same grid point twice (timer jitter)
+            missed = max(0, k - ex.last_k - 1) if ex.last_k >= 0 else 0
             ex.last_k = k
             stamp = ex.t0_ns + k * period
             meas = self._latest
@@ -533,13 +546,17 @@ class TrailerPlannerNode(Node):
             else:
                 failure = ''
             if not failure:
-                self._control_step(ex, meas, k, stamp, period)
+                self._control_step(ex, meas, missed, stamp, period)
         if failure:
             self._fail(failure)
 
-    def _control_step(self, ex: _Execution, meas: _Measurement, k: int, stamp: int,
+    def _control_step(self, ex: _Execution, meas: _Measurement, missed: int, stamp: int,
                       period: int) -> None:
-        """Publish the command for [stamp, stamp + period) (called with the lock held)."""
+        """Publish the command for [stamp, stamp + period) (called with the lock held).
+
+        ``missed``: command periods skipped since the last one (the last command ran
+        through them, so the plan time advances by them at its pace).
+        """
         zeta = self._predict(meas, stamp)
         if ex.hold:
             self._hold(ex, zeta, stamp)
@@ -547,7 +564,8 @@ class TrailerPlannerNode(Node):
         plan = ex.plan
         duration = float(plan.duration)
         dt = period * 1e-9
-        s0 = min(k * dt, duration)
+        ex.plan_time += missed * ex.pace * dt
+        s0 = min(ex.plan_time, duration)
         if s0 >= duration - 1e-12:
             self._settle(ex, meas, stamp)
             return
@@ -560,17 +578,26 @@ class TrailerPlannerNode(Node):
                              f'replan_threshold {threshold:g}', replan=True)
             self._hold(ex, zeta, stamp)
             return
-        s1 = min(s0 + dt, duration)
-        scale = (s1 - s0) / dt
-        middle = 0.5 * (s0 + s1)
         previous = self._history[-1][1:] if self._history else (0.0, 0.0)
         hitch = float(self._values['hitch_length'])
         try:
             # Midpoint of the period, predicted with the previous command (the error of
             # that guess is O(dt^2), which keeps the loop second-order accurate).
             z_mid = rk4(zeta, previous[0], previous[1], 0.5 * dt, hitch)
-            w1, w2 = plan.feedback_commands(middle, z_mid)
-            v1, v2 = float(w1) * scale, float(w2) * scale
+            pace = 1.0
+            for _ in range(2):
+                # The plan's commands at the measured configuration, at the pace that
+                # keeps them within the limits: where the closed loop's correction would
+                # exceed a limit, the node moves on along the plan more slowly (the same
+                # path; the system is driftless). Once more at the slower pace's midpoint.
+                s1 = min(s0 + pace * dt, duration)
+                w1, w2 = plan.feedback_commands(0.5 * (s0 + s1), z_mid)
+                scale = (s1 - s0) / dt
+                v1, v2 = float(w1) * scale, float(w2) * scale
+                within = self._within_limits(v1, v2)
+                if within >= 1.0:
+                    break
+                pace = max(MIN_PACE, pace * within)
         except ChartDomainError as exc:
             self._start_hold(ex, f'configuration left the chart of the plan: {exc}',
                              replan=True)
@@ -578,7 +605,20 @@ class TrailerPlannerNode(Node):
             return
         if not (math.isfinite(v1) and math.isfinite(v2)):
             raise ConfigurationError(f'non-finite command v1={v1!r}, v2={v2!r}')
+        if within < 1.0 and pace > MIN_PACE:
+            # (the midpoint's commands were a little above the limits at that pace)
+            v1, v2, s1 = v1 * within, v2 * within, s0 + (s1 - s0) * within
+        ex.plan_time, ex.pace = s1, (s1 - s0) / dt
         self._publish_command(v1, v2, stamp)
+
+    def _within_limits(self, v1: float, v2: float) -> float:
+        """Return the factor (≤ 1) that brings (v1, v2) within the limits, or 1."""
+        factor = 1.0
+        for value, limit in ((v1, float(self._values['max_yaw_rate'])),
+                             (v2, float(self._values['max_speed']))):
+            if abs(value) > limit > 0.0:
+                factor = min(factor, limit / abs(value))
+        return factor
 
     def _settle(self, ex: _Execution, meas: _Measurement, stamp: int) -> None:
         """Stand still after the plan; judge the end on a measurement taken after the stop.
@@ -909,7 +949,7 @@ class TrailerPlannerNode(Node):
             if ex is not None:
                 duration = float(ex.plan.duration)
                 if ex.t0_ns is not None and ex.last_k >= 0:
-                    elapsed = min(ex.last_k * self._period_ns * 1e-9, duration)
+                    elapsed = min(ex.plan_time, duration)
                     progress = elapsed / duration if duration > 0 else 1.0
             error_to_goal = float('nan')
             if meas is not None and goal is not None:
