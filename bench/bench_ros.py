@@ -199,8 +199,15 @@ def jitter(node, executor, seconds: float, step: float) -> dict:
         response = first_plan(executor, plan)
         assert response is not None and response.success, response
         start = len(received)
+        # Only the first plan's commands: its end (the stop, the final correction's plan)
+        # is not a period of a maneuver.
+        duration = float(json.loads(response.message)['duration'])
+        seconds = min(seconds, duration)
         spin_until(executor, lambda: False, seconds)
         moving = [r for r in received[start:] if r[2] != 0.0]
+        if moving:
+            end = moving[0][1] + (duration - 0.05) * 1e9
+            moving = [r for r in moving if r[1] <= end]
         arrival = np.diff([r[0] for r in moving]) * 1e3
         stamps = np.diff([r[1] for r in moving]) * 1e-6
         deviation = np.abs(arrival - 10.0)
