@@ -69,6 +69,8 @@ def test_paper_figure_executed_closed_loop(harness, figure):
     assert node.state == 'done', node.status_values()
     settle(sim, commands)
     error = float(np.max(np.abs(sim.configuration - np.array(GOAL))))
+    status = node.status_values()
+    assert status['elapsed'] == pytest.approx(status['plan_duration'], rel=1e-9)
     print(f'figure {figure}: duration {summary["duration"]:.2f} s, final error {error:.3g}, '
           f'crossings {summary["singular_crossings"]}')
     assert error <= TOLERANCE

@@ -45,6 +45,9 @@ def test_warp_is_increasing_onto_unit_interval_with_consistent_rate(seed):
         assert point == pytest.approx(float(warp(np.array(value))), abs=1e-15)
         assert rate == pytest.approx(float(warp.rate(np.array(value))), rel=1e-13)
         assert warp.inverse(point) == pytest.approx(value, abs=1e-13)
+    for knot, value in zip(warp.tau, warp.s):
+        assert warp.inverse(value) == pytest.approx(knot, abs=1e-14)
+    assert warp.inverse(0.0) == 0.0 and warp.inverse(1.0) == pytest.approx(1.0, abs=1e-15)
 
 
 def test_warp_from_weight_paces_inversely_to_the_weight():
@@ -59,9 +62,11 @@ def test_warp_from_weight_paces_inversely_to_the_weight():
 @pytest.mark.parametrize('tau, s, slope, match', [
     ([0.0, 1.0], [0.0, 1.0, 2.0], [1.0, 1.0], 'at least two knots'),
     ([0.0, 0.6, 0.5, 1.0], [0.0, 0.2, 0.4, 1.0], [1.0] * 4, 'tau must increase strictly'),
+    ([0.1, 1.0], [0.0, 1.0], [1.0, 1.0], 'tau must increase strictly from 0 to 1'),
+    ([0.0, 1.0], [0.0, 1.0], [3.0, 3.0], 'less than three times the secant'),
     ([0.0, 1.0], [0.0, 0.9], [1.0, 1.0], 's must increase strictly from 0 to 1'),
     ([0.0, 1.0], [0.0, 1.0], [1.0, -1.0], r'slopes must be > 0'),
-    ([0.0, 1.0], [0.0, 1.0], [3.5, 1.0], 'three times the secant'),
+    ([0.0, 1.0], [0.0, 1.0], [3.5, 1.0], 'less than three times the secant'),
     ([0.0, 1.0], [0.0, float('nan')], [1.0, 1.0], 's must be finite'),
     ([[0.0, 1.0]], [0.0, 1.0], [1.0, 1.0], 'tau must be one-dimensional'),
 ])
@@ -106,12 +111,11 @@ def test_fit_warps_with_limits_reaches_one_limit_everywhere():
     usage = np.maximum(np.abs(v1) * rate / yaw, np.abs(v2) * rate / speed)
     assert np.max(usage) <= 1.0 + WARP_LIMIT_MARGIN
     assert np.min(usage) > 1.0 - 2.0 * WARP_TOLERANCE
-    assert fit.peak_v1 / fit.level <= yaw * (1 + 1e-12)
 
 
 @pytest.mark.parametrize('commands, match', [
     ((np.nan, 1.0), 'not finite'),
-    ((0.0, 0.0), 'zero everywhere'),
+    ((0.0, 0.0), 'zero wherever evaluated'),
 ])
 def test_fit_warps_rejects_commands_it_cannot_time(commands, match):
     def evaluate(indices, grids):
@@ -169,27 +173,75 @@ def test_warped_crossings_are_on_the_locus():
         assert abs(math.cos(zeta[2 + joint] - zeta[1 + joint])) < 1e-10
 
 
+def _peaks(result, points=20001):
+    """Largest |v1| and |v2| on a fine grid of the plan's time."""
+    v1, v2 = result.commands(np.linspace(0.0, result.duration, points))
+    return float(np.max(np.abs(v1))), float(np.max(np.abs(v2)))
+
+
 def test_warp_with_limits_is_shorter_and_within_them():
     warped = plan(*FIGURE_1, max_speed=1.0, max_yaw_rate=1.0)
     plain = plan(*FIGURE_1, max_speed=1.0, max_yaw_rate=1.0, time_warp=False)
     assert warped.duration < 0.9 * plain.duration
+    assert max(_peaks(warped)) <= 1.0 + 1e-9
     samples = warped.sample(200)
-    assert np.max(np.abs(samples.v1)) <= 1.0 + 1e-9
-    assert np.max(np.abs(samples.v2)) <= 1.0 + 1e-9
     # One limit or the other is reached nearly everywhere.
     usage = np.maximum(np.abs(samples.v1), np.abs(samples.v2))
     assert np.median(usage) > 0.97
 
 
 def test_warp_with_duration_and_limits():
+    # Loose limits: the least-effort pace (constant speed), within them.
     loose = plan(*FIGURE_1, duration=30.0, max_speed=1.0, max_yaw_rate=1.0)
-    samples = loose.sample(100)
+    least = plan(*FIGURE_1, duration=30.0)
     assert loose.duration == pytest.approx(30.0)
-    assert max(np.max(np.abs(samples.v1)), np.max(np.abs(samples.v2))) <= 1.0
+    assert loose.effort == pytest.approx(least.effort, rel=1e-12)
+    assert max(_peaks(loose)) <= 1.0
+    # Just above the shortest duration the least-effort pace breaks a limit: the fastest
+    # pace, stretched to the duration.
     shortest = plan(*FIGURE_1, max_speed=1.0, max_yaw_rate=1.0).duration
+    tight = plan(*FIGURE_1, duration=1.05 * shortest, max_speed=1.0, max_yaw_rate=1.0)
+    assert tight.duration == pytest.approx(1.05 * shortest, rel=1e-12)
+    assert max(_peaks(tight)) <= 1.0 / 1.05 + 1e-9
+    assert tight.effort > plan(*FIGURE_1, duration=1.05 * shortest).effort
     with pytest.raises(UnreachableError, match=r'too short for the velocity limits; it needs '
-                                               r'at least [0-9.]+ s'):
+                                               rf'at least {shortest:.6g} s'):
         plan(*FIGURE_1, duration=0.9 * shortest, max_speed=1.0, max_yaw_rate=1.0)
+
+
+@pytest.mark.parametrize('limit', ['max_speed', 'max_yaw_rate'])
+def test_warp_with_duration_and_one_limit(limit):
+    # One limit of 0.3: the other is not limited (no stand-in value for it).
+    result = plan(*FIGURE_1, duration=40.0, **{limit: 0.3})
+    v1_peak, v2_peak = _peaks(result)
+    assert (v2_peak if limit == 'max_speed' else v1_peak) <= 0.3 + 1e-9
+    assert result.duration == pytest.approx(40.0)
+
+
+def test_a_fit_that_missed_a_peak_leaves_the_segment_unwarped(monkeypatch):
+    # Stand-in: fits that never came near the summary's peaks.
+    import dataclasses
+    import trailer_planner_ros.core.planner as planner_module
+    fit_warps_real = planner_module.fit_warps
+
+    def blind(evaluate, count, weight):
+        return [dataclasses.replace(fit, seen_v1=0.0) for fit in
+                fit_warps_real(evaluate, count, weight)]
+
+    monkeypatch.setattr(planner_module, 'fit_warps', blind)
+    result = plan(*FIGURE_1, duration=1.0)
+    assert all(seg.warp is None for seg in result.segments)
+    assert result.effort == pytest.approx(plan(*FIGURE_1, duration=1.0,
+                                               time_warp=False).effort, rel=1e-9)
+
+
+def test_warped_feedback_at_the_planned_configuration_is_the_open_loop_command(figure_plans):
+    warped, _ = figure_plans['figure2']
+    for t in np.linspace(0.01, 0.99, 7) * warped.duration:
+        v1, v2 = warped.feedback_commands(float(t), warped.configuration(float(t)))
+        w1, w2 = warped.commands(np.array([t]))
+        assert v1 == pytest.approx(float(w1[0]), rel=1e-8, abs=1e-10)
+        assert v2 == pytest.approx(float(w2[0]), rel=1e-8, abs=1e-10)
 
 
 def test_minimal_mode_keeps_the_paper_pace_unless_asked():

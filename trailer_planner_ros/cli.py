@@ -16,7 +16,8 @@ Without ``--json`` a short human summary is printed. With ``--json`` stdout carr
 exactly one JSON object: the plan's summary (:meth:`Plan.to_dict`), the planning time
 measured around the call in this process, and the plan sampled at ``--rate`` Hz
 (t = 0 and t = T included). ``--closed-loop`` re-simulates the plan on the true trailer
-equations with the closed-loop commands (paper §5, step iv) and reports the final error.
+equations with the closed-loop commands (paper §5, step iv; segment by segment,
+re-anchored, :func:`.core.execute`) and reports the final error.
 ``--duration`` may be combined with the two limits; the planner then checks that the
 duration respects them.
 
@@ -39,8 +40,8 @@ from typing import Callable, Iterable, NoReturn, Sequence
 import numpy as np
 
 from trailer_planner_ros import __version__
-from trailer_planner_ros.core import (MODES, Plan, TrailerPlannerError, plan as make_plan,
-                                      simulate)
+from trailer_planner_ros.core import (MODES, Plan, TrailerPlannerError, execute,
+                                      plan as make_plan)
 
 __all__ = ['main', 'parse_value', 'build_parser', 'CliError']
 
@@ -337,9 +338,10 @@ def closed_loop_error(result: Plan) -> dict:
         The simulated state left the active segment's chart, or the integration failed.
     """
     started = time.perf_counter()
-    trajectory = simulate(list(result.start), result.feedback_commands, result.duration,
-                          hitch_length=result.hitch_length, rtol=CLOSED_LOOP_TOLERANCE,
-                          atol=CLOSED_LOOP_TOLERANCE, samples=2)
+    # Segment by segment (a warped one between its knots), each re-anchored at the state
+    # that reached its start (core.execute).
+    trajectory = execute(result, rtol=CLOSED_LOOP_TOLERANCE, atol=CLOSED_LOOP_TOLERANCE,
+                         samples_per_segment=2)
     final = trajectory.final
     return {'final_error': _configuration_error(final, result.goal),
             'final': [float(v) for v in final],

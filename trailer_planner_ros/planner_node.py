@@ -592,12 +592,12 @@ class TrailerPlannerNode(Node):
                 # path; the system is driftless). Once more at the slower pace's midpoint.
                 s1 = min(s0 + pace * dt, duration)
                 w1, w2 = plan.feedback_commands(0.5 * (s0 + s1), z_mid)
-                scale = (s1 - s0) / dt
-                v1, v2 = float(w1) * scale, float(w2) * scale
+                used = (s1 - s0) / dt
+                v1, v2 = float(w1) * used, float(w2) * used
                 within = self._within_limits(v1, v2)
                 if within >= 1.0:
                     break
-                pace = max(MIN_PACE, pace * within)
+                pace = max(MIN_PACE, used * within)
         except ChartDomainError as exc:
             self._start_hold(ex, f'configuration left the chart of the plan: {exc}',
                              replan=True)
@@ -605,9 +605,11 @@ class TrailerPlannerNode(Node):
             return
         if not (math.isfinite(v1) and math.isfinite(v2)):
             raise ConfigurationError(f'non-finite command v1={v1!r}, v2={v2!r}')
-        if within < 1.0 and pace > MIN_PACE:
-            # (the midpoint's commands were a little above the limits at that pace)
-            v1, v2, s1 = v1 * within, v2 * within, s0 + (s1 - s0) * within
+        if within < 1.0:
+            # Into the limits (the midpoint's commands were still a little above them),
+            # but not slower than MIN_PACE (a last, short period may be slower).
+            factor = within if used <= MIN_PACE else max(within, MIN_PACE / used)
+            v1, v2, s1 = v1 * factor, v2 * factor, s0 + (s1 - s0) * factor
         ex.plan_time, ex.pace = s1, (s1 - s0) / dt
         self._publish_command(v1, v2, stamp)
 
@@ -949,6 +951,7 @@ class TrailerPlannerNode(Node):
             if ex is not None:
                 duration = float(ex.plan.duration)
                 if ex.t0_ns is not None and ex.last_k >= 0:
+                    # plan time reached by the end of the last command's period
                     elapsed = min(ex.plan_time, duration)
                     progress = elapsed / duration if duration > 0 else 1.0
             error_to_goal = float('nan')

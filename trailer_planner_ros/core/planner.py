@@ -45,9 +45,14 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    duration of 1 s: gentle segments that graze chart boundaries) is compared with the
    straightening route, planned in the time left, and the plan of less effort is kept.
 6. **Time scaling.** Each segment is planned on s ∈ [0, 1]; it executes on
-   [t_k, t_k + T_k] with commands divided by T_k. T is given (shared between segments
-   in proportion to their need), or the smallest that keeps |v1| ≤ max_yaw_rate and
-   |v2| ≤ max_speed.
+   [t_k, t_k + T_k]. Minimal mode: s = (t − t_k) / T_k, commands divided by T_k; T is
+   given (shared between segments in proportion to their peak commands), or the
+   smallest that keeps |v1| ≤ max_yaw_rate and |v2| ≤ max_speed. Gentle mode: a time
+   warp s = w((t − t_k) / T_k) per segment (:mod:`.warp`, :func:`_warped_scaling`):
+   with T, constant speed along each path and T shared in proportion to √(effort) (the
+   least effort of the paths), unless that breaks a limit; otherwise (and without T)
+   one limit reached all along, each segment as short as that allows, stretched to T
+   if given.
 7. **Verification.** The planned end configuration must match the goal to 1e-9 (m,
    rad) or :class:`.errors.PlanningError` is raised, and every segment's closed-loop
    gain (:mod:`.sensitivity`) must not exceed :data:`MAX_CLOSED_LOOP_GAIN` — each is
@@ -889,7 +894,8 @@ def _gentle_middle(a: np.ndarray, b: np.ndarray, hitch_length: float, deadline: 
 def _effort_at_one_second(pieces: list[_Piece], hitch_length: float) -> float:
     """Return the effort ∫(v1² + v2²) dt of the pieces timed to 1 s in all (step 6).
 
-    Warped (:func:`_warped_scaling`), as the gentle mode times its plans by default;
+    Warped (:func:`_warped_scaling`), as the gentle mode times its plans by default (so
+    also with ``plan(time_warp=False)``: it ranks the route's middles, a proxy there);
     inf where it cannot be evaluated (a path that overflows).
     """
     try:
@@ -1296,15 +1302,18 @@ def _warped_scaling(pieces: list[_Piece], summaries: list[tuple[float, float, fl
         unit = [fit.effort if fit else summary[2] for fit, summary in zip(fits, summaries)]
         roots = [math.sqrt(max(value, 1e-300)) for value in unit]
         durations = [total * root / sum(roots) for root in roots]
-        peaks = [(fit.peak_v1, fit.peak_v2) if fit else summary[:2]
-                 for fit, summary in zip(fits, summaries)]
+        # (the fits' peaks are on their points: between them the warped commands may
+        # rise by up to WARP_LIMIT_MARGIN, as in step 2)
+        peaks = [(fit.peak_v1 * (1.0 + WARP_LIMIT_MARGIN), fit.peak_v2 * (1.0 + WARP_LIMIT_MARGIN))
+                 if fit else summary[:2] for fit, summary in zip(fits, summaries)]
         if not (limited and _too_fast([(a / d, b / d) for (a, b), d
                                        in zip(peaks, durations)], speed, yaw)):
             return _warped_effort(pieces, fits, summaries, durations, hitch_length)
     # Step 2: fastest within the limits, stretched to ``total`` if given.
-    fits = fitted(limit_weight(speed, yaw))
+    weight = limit_weight(speed, yaw)
+    fits = fitted(weight)
     need = [fit.level * (1.0 + WARP_LIMIT_MARGIN) if fit
-            else max(summary[0] / (yaw or 1.0), summary[1] / (speed or 1.0))
+            else float(weight(np.array(summary[0]), np.array(summary[1])))
             for fit, summary in zip(fits, summaries)]
     need = [max(value, 1e-12) for value in need]
     durations = need
@@ -1430,8 +1439,10 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         Whether to choose the pace along each segment's path (:mod:`.warp`): with a
         duration, constant speed along the path (the least effort of that path); with
         limits only, one limit reached everywhere (the shortest duration of that path).
-        Without it the segments execute their polynomial controls in time, with the
-        commands divided by each segment's duration, as in the paper. Default: True in
+        With both, the least-effort pace if it respects the limits, else the fastest one
+        stretched to the duration. Without it the segments execute their polynomial
+        controls in time, with the commands divided by each segment's duration, as in
+        the paper. Default: True in
         the gentle mode, False in the minimal mode (the paper's plan). The path, the
         goal reached and the closed-loop gain are the same either way.
 

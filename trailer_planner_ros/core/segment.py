@@ -585,6 +585,8 @@ class Segment:
             except PlanningError:
                 if k == len(attempts) - 1:
                     raise
+        # (a warp is kept: fitted to the planned path, it is still a valid pace along
+        # the corrected one, which differs by the small correction)
         return replace(self, trajectory=kr_trajectory(flags, p, controls))
 
     def unit_time(self, t: ArrayLike) -> np.ndarray:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass
+import math
 from typing import Callable
 
 import numpy as np
@@ -58,8 +59,8 @@ class TimeWarp:
     s : numpy.ndarray, shape (k,)
         w at the knots, strictly increasing from 0 to 1.
     slope : numpy.ndarray, shape (k,)
-        w' at the knots, > 0 and at most three times the secant slope of each adjacent
-        interval (Fritsch–Carlson: w is then monotone).
+        w' at the knots, > 0 and less than three times the secant slope of each adjacent
+        interval (Fritsch–Carlson: w' is then > 0 throughout).
 
     Raises
     ------
@@ -96,9 +97,9 @@ class TimeWarp:
         secant = np.diff(s) / np.diff(tau)
         bound = 3.0 * np.minimum(np.concatenate([secant[:1], secant]),
                                  np.concatenate([secant, secant[-1:]]))
-        if not (np.all(slope > 0.0) and np.all(slope <= bound * (1.0 + 1e-12))):
-            raise ConfigurationError('time warp slopes must be > 0 and at most three times '
-                                     'the secant slope of each adjacent interval')
+        if not (np.all(slope > 0.0) and np.all(slope < bound)):
+            raise ConfigurationError('time warp slopes must be > 0 and less than three '
+                                     'times the secant slope of each adjacent interval')
         object.__setattr__(self, '_tau_list', tau.tolist())
 
     @classmethod
@@ -175,7 +176,7 @@ class TimeWarp:
                 lo = tau
             if hi - lo <= 1e-15:
                 break
-            step = tau - error / rate
+            step = tau - error / rate if rate > 0.0 else math.nan
             tau = step if lo < step < hi else 0.5 * (lo + hi)
         return tau
 
@@ -305,6 +306,7 @@ def fit_warps(evaluate: Evaluate, count: int, weight: Weight) -> list[WarpFit]:
         open_ = still_open
         if not open_:
             break
+    assert all(fit is not None for fit in fits)  # (the last round finalises every fit)
     return [fit for fit in fits if fit is not None]
 
 
@@ -333,6 +335,6 @@ def _checked(g: np.ndarray, index: int) -> np.ndarray:
         raise ConfigurationError(f'segment {index}: its commands are not finite numbers, '
                                  f'it cannot be timed')
     if not float(np.max(g)) > 0.0:
-        raise ConfigurationError(f'segment {index}: its commands are zero everywhere, '
-                                 f'it cannot be timed')
+        raise ConfigurationError(f'segment {index}: its commands are zero wherever '
+                                 f'evaluated, it cannot be timed')
     return g
