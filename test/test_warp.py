@@ -145,12 +145,17 @@ def test_warped_gentle_plan_drives_the_same_path_at_constant_speed(figure_plans,
                              - b.configuration(b.t_start + s * b.duration))) < 1e-12
     samples = warped.sample(2000)
     speed = np.hypot(samples.v1, samples.v2)
-    assert np.max(np.abs(speed / np.median(speed) - 1.0)) < 1.2 * WARP_TOLERANCE
-    # Less effort, close to the least effort of the path: (∫|v| dt)² / T.
+    # Constant speed but where the path nearly stops (the floor of the warp's weight,
+    # WARP_FLOOR of its mean, slows the pace there).
+    constant = np.abs(speed / np.median(speed) - 1.0) < 1.2 * WARP_TOLERANCE
+    assert np.mean(constant) > 0.85
+    assert np.max(speed) < (1.0 + 1.2 * WARP_TOLERANCE) * np.median(speed)
+    # Less effort, close to the least effort of the path, (∫|v| dt)² / T: above it by
+    # what the floor of the weight costs where the path nearly stops (about 1 %).
     assert warped.effort < 0.8 * plain.effort
     reference = plain.sample(20000)
     least = np.trapezoid(np.hypot(reference.v1, reference.v2), reference.t) ** 2
-    assert least <= warped.effort * (1 + 1e-6) and warped.effort <= least * (1 + 1e-3)
+    assert least <= warped.effort * (1 + 1e-6) and warped.effort <= least * (1 + 2e-2)
     assert warped.effort == pytest.approx(np.trapezoid(speed ** 2, samples.t), rel=1e-4)
     assert warped.effort == pytest.approx(sum(seg.effort() for seg in warped.segments),
                                           rel=1e-12)

@@ -43,9 +43,15 @@ WARP_TOLERANCE = 0.02
 #: Rounds of splitting at most, and knots at most per segment.
 WARP_ROUNDS = 14
 WARP_MAX_KNOTS = 513
-#: Floor of the weight, relative to its largest value on the knots: a path that stops
-#: for a moment (ṽ = 0) passes that point at a finite pace.
-WARP_FLOOR = 1e-3
+#: Floor of the weight, relative to its mean along the path (∫_0^1 g ds on the knots): a
+#: path that nearly stops (ṽ → 0, a cusp where the car reverses) is passed at most
+#: 1 / WARP_FLOOR times faster than the average pace, so that the commands turn round
+#: smoothly there instead of within a few milliseconds. 0.3: on the paper's Figure 1 at
+#: max_speed = max_yaw_rate = 1 the largest change of a command in 10 ms falls from 1.06
+#: to 0.21 (against a floor of 1e-3 of the largest weight), for a plan of 10.4 s instead
+#: of 10.0 s; at T = 1 s the figures' efforts rise from 112.4 to 112.8 and from 131.1 to
+#: 132.5 (0.2: steps of 0.49 and 0.40; 0.1: no change).
+WARP_FLOOR = 0.3
 
 
 @dataclass(frozen=True, eq=False)
@@ -270,11 +276,11 @@ def fit_warps(evaluate: Evaluate, count: int, weight: Weight) -> list[WarpFit]:
     for round_ in range(WARP_ROUNDS + 1):
         # Step 2: the warp of every open segment from its knots, and its check points:
         # a quarter, half and three quarters of each knot interval in τ.
-        warps, checks_tau, checks_s = {}, {}, {}
+        warps, checks_tau, checks_s, floors = {}, {}, {}, {}
         for i in open_:
             g = _checked(weight(*commands[i]), i)
-            g = np.maximum(g, WARP_FLOOR * float(np.max(g)))
-            warps[i] = TimeWarp.from_weight(knots[i], g)
+            floors[i] = WARP_FLOOR * float(np.sum(0.5 * (g[1:] + g[:-1]) * np.diff(knots[i])))
+            warps[i] = TimeWarp.from_weight(knots[i], np.maximum(g, floors[i]))
             left, width = warps[i].tau[:-1], np.diff(warps[i].tau)
             checks_tau[i] = (left[:, None] + width[:, None] * _CHECKS[None, :]).reshape(-1)
             checks_s[i] = warps[i](checks_tau[i])
@@ -285,9 +291,13 @@ def fit_warps(evaluate: Evaluate, count: int, weight: Weight) -> list[WarpFit]:
             rate_knots, rate_checks = warp.slope, warp.rate(checks_tau[i])
             g_knots = weight(*commands[i]) * rate_knots
             g_checks = _checked(weight(c1, c2), i) * rate_checks
-            level = float(np.max(g_knots))
-            deviation = np.abs(g_checks / level - 1.0).reshape(-1, _CHECKS.size)
+            # Judged on the floored weight, which the warp makes constant: where the
+            # floor acts the warped weight itself is below that level, as intended.
+            target = float(np.max(np.maximum(weight(*commands[i]), floors[i]) * rate_knots))
+            floored = np.maximum(weight(c1, c2), floors[i]) * rate_checks
+            deviation = np.abs(floored / target - 1.0).reshape(-1, _CHECKS.size)
             bad = np.max(deviation, axis=1) > WARP_TOLERANCE
+            level = float(np.max(g_knots))
             # Step 3: split the intervals with a check point that deviates (at their
             # midpoints), while rounds and knots last; otherwise the fit is final,
             # judged on the knots and the check points.
