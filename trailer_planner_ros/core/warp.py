@@ -46,11 +46,11 @@ WARP_MAX_KNOTS = 513
 #: Floor of the weight, relative to its mean along the path (∫_0^1 g ds on the knots): a
 #: path that nearly stops (ṽ → 0, a cusp where the car reverses) is passed at most
 #: 1 / WARP_FLOOR times faster than the average pace, so that the commands turn round
-#: smoothly there instead of within a few milliseconds. 0.3: on the paper's Figure 1 at
-#: max_speed = max_yaw_rate = 1 the largest change of a command in 10 ms falls from 1.06
-#: to 0.21 (against a floor of 1e-3 of the largest weight), for a plan of 10.4 s instead
-#: of 10.0 s; at T = 1 s the figures' efforts rise from 112.4 to 112.8 and from 131.1 to
-#: 132.5 (0.2: steps of 0.49 and 0.40; 0.1: no change).
+#: smoothly there instead of within a few milliseconds. 0.3: on the paper's Figures 1
+#: and 2 at max_speed = max_yaw_rate = 1 the largest change of a command in 10 ms falls
+#: from 1.06 and 1.35 to 0.22 and 0.21 (against a floor of 1e-3 of the largest weight),
+#: for plans of 10.1 s and 10.9 s instead of 10.0 s and 10.7 s; at T = 1 s the figures'
+#: efforts rise from 112.4 to 112.8 and from 131.1 to 132.5.
 WARP_FLOOR = 0.3
 
 
