@@ -54,6 +54,13 @@ WARP_MAX_KNOTS = 513
 WARP_FLOOR = 0.3
 
 
+def _slope_bound(tau: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Three times the smaller secant slope of the intervals next to each knot, shape (k,)."""
+    secant = np.diff(s) / np.diff(tau)
+    return 3.0 * np.minimum(np.concatenate([secant[:1], secant]),
+                            np.concatenate([secant, secant[-1:]]))
+
+
 @dataclass(frozen=True, eq=False)
 class TimeWarp:
     """A strictly increasing C¹ map s = w(τ) of [0, 1] onto itself (cubic Hermite).
@@ -100,10 +107,7 @@ class TimeWarp:
             if value[0] != 0.0 or value[-1] != 1.0 or not np.all(np.diff(value) > 0.0):
                 raise ConfigurationError(f'time warp {name} must increase strictly from 0 '
                                          f'to 1')
-        secant = np.diff(s) / np.diff(tau)
-        bound = 3.0 * np.minimum(np.concatenate([secant[:1], secant]),
-                                 np.concatenate([secant, secant[-1:]]))
-        if not (np.all(slope > 0.0) and np.all(slope < bound)):
+        if not (np.all(slope > 0.0) and np.all(slope < _slope_bound(tau, s))):
             raise ConfigurationError('time warp slopes must be > 0 and less than three '
                                      'times the secant slope of each adjacent interval')
         object.__setattr__(self, '_tau_list', tau.tolist())
@@ -121,10 +125,7 @@ class TimeWarp:
         total = float(cumulative[-1])
         tau = cumulative / total
         tau[-1] = 1.0
-        secant = np.diff(s) / np.diff(tau)
-        bound = 3.0 * np.minimum(np.concatenate([secant[:1], secant]),
-                                 np.concatenate([secant, secant[-1:]]))
-        slope = np.minimum(total / g, bound * (1.0 - 1e-12))
+        slope = np.minimum(total / g, _slope_bound(tau, s) * (1.0 - 1e-12))
         return cls(tau, s.copy(), slope)
 
     def _pieces(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -276,9 +277,9 @@ def fit_warps(evaluate: Evaluate, count: int, weight: Weight) -> list[WarpFit]:
     for round_ in range(WARP_ROUNDS + 1):
         # Step 2: the warp of every open segment from its knots, and its check points:
         # a quarter, half and three quarters of each knot interval in τ.
-        warps, checks_tau, checks_s, floors = {}, {}, {}, {}
+        warps, checks_tau, checks_s, floors, weights = {}, {}, {}, {}, {}
         for i in open_:
-            g = _checked(weight(*commands[i]), i)
+            g = weights[i] = _checked(weight(*commands[i]), i)
             floors[i] = WARP_FLOOR * float(np.sum(0.5 * (g[1:] + g[:-1]) * np.diff(knots[i])))
             warps[i] = TimeWarp.from_weight(knots[i], np.maximum(g, floors[i]))
             left, width = warps[i].tau[:-1], np.diff(warps[i].tau)
@@ -289,12 +290,13 @@ def fit_warps(evaluate: Evaluate, count: int, weight: Weight) -> list[WarpFit]:
         for i, (c1, c2) in zip(open_, check_values):
             warp = warps[i]
             rate_knots, rate_checks = warp.slope, warp.rate(checks_tau[i])
-            g_knots = weight(*commands[i]) * rate_knots
-            g_checks = _checked(weight(c1, c2), i) * rate_checks
+            checks = _checked(weight(c1, c2), i)
+            g_knots = weights[i] * rate_knots
+            g_checks = checks * rate_checks
             # Judged on the floored weight, which the warp makes constant: where the
             # floor acts the warped weight itself is below that level, as intended.
-            target = float(np.max(np.maximum(weight(*commands[i]), floors[i]) * rate_knots))
-            floored = np.maximum(weight(c1, c2), floors[i]) * rate_checks
+            target = float(np.max(np.maximum(weights[i], floors[i]) * rate_knots))
+            floored = np.maximum(checks, floors[i]) * rate_checks
             deviation = np.abs(floored / target - 1.0).reshape(-1, _CHECKS.size)
             bad = np.max(deviation, axis=1) > WARP_TOLERANCE
             level = float(np.max(g_knots))
