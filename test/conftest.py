@@ -62,14 +62,25 @@ class Harness:
         self._clients: dict = {}
         self.client = self.add(Node('test_client', namespace=self.namespace,
                                     context=self.context))
+        self.spin_error: Optional[BaseException] = None
+        self._closing = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
         try:
             self.executor.spin()
-        except Exception:  # shut down under our feet at teardown
-            pass
+        except Exception as error:  # shut down under our feet at teardown, or a real fault
+            if not self._closing:
+                self.spin_error = error
+
+    def detach(self, node: Node) -> None:
+        """Take ``node`` off the executor: it stops publishing and answering.
+
+        The node itself is destroyed at teardown: destroying it while the executor
+        thread may still hold its ready entities from the last wait is a race.
+        """
+        self.executor.remove_node(node)
 
     def add(self, node: Node) -> Node:
         """Add a node to the executor (destroyed at teardown)."""
@@ -135,6 +146,7 @@ class Harness:
 
     def close(self) -> None:
         """Tear everything down (bounded)."""
+        self._closing = True
         try:
             self.executor.shutdown(timeout_sec=5.0)
         except Exception:
@@ -157,5 +169,6 @@ def harness():
     h = Harness()
     try:
         yield h
+        assert h.spin_error is None, f'the executor thread died: {h.spin_error!r}'
     finally:
         h.close()

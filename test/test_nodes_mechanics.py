@@ -236,9 +236,7 @@ def test_stale_configuration_stops_and_recovers(harness, fake_planner):
     assert wait_until(lambda: node.state == 'executing', 5)
     time.sleep(0.5)
     assert node.state == 'executing', node.status_values()
-    harness.executor.remove_node(sim)
-    sim.destroy_node()
-    harness.nodes.remove(sim)
+    harness.detach(sim)
     killed = time.monotonic()
     assert wait_until(lambda: node.state == 'failed', 10.0)
     # stale_timeout (0.3 s) plus scheduling latency, generous for a loaded 2-core CI box.
@@ -248,6 +246,9 @@ def test_stale_configuration_stops_and_recovers(harness, fake_planner):
     refused = harness.trigger(plan_name(harness))
     assert not refused.success
     assert json.loads(refused.message)['error'] == 'StaleConfiguration'
+    # Long off the executor now: destroying it races with nothing.
+    sim.destroy_node()
+    harness.nodes.remove(sim)
     harness.add(TrailerSimulatorNode(
         namespace=harness.namespace, context=harness.context,
         parameter_overrides=harness.overrides({'publish_clock': False})))
@@ -259,9 +260,7 @@ def test_planner_killed_simulator_watchdog_stops(harness, fake_planner):
     node, sim = start(harness, simulator={'command_timeout': 0.2})
     assert harness.trigger(plan_name(harness)).success
     assert wait_until(lambda: sim.simulated_time > 1.0, 10)
-    harness.executor.remove_node(node)
-    node.destroy_node()
-    harness.nodes.remove(node)
+    harness.detach(node)
     killed_at = sim.simulated_time
     assert wait_until(lambda: sim._command_timed_out, 5)
     stopped_at = sim.simulated_time
