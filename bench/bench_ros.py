@@ -204,7 +204,11 @@ def jitter(node, executor, seconds: float, step: float) -> dict:
         duration = float(json.loads(response.message)['duration'])
         seconds = min(seconds, duration)
         spin_until(executor, lambda: False, seconds)
-        moving = [r for r in received[start:] if r[2] != 0.0]
+        # From the first moving command on, every command: a replan's hold publishes
+        # zero velocity on the same timer, and those periods count like any other.
+        first = next((k for k in range(start, len(received)) if received[k][2] != 0.0),
+                     len(received))
+        moving = received[first:]
         if moving:
             end = moving[0][1] + (duration - 0.05) * 1e9
             moving = [r for r in moving if r[1] <= end]
