@@ -121,7 +121,8 @@ CHAIN_CASES = {
 def test_chains_of_charts(name, mode):
     start, goal = (np.array(v) for v in CHAIN_CASES[name])
     assert select_chart(start, goal) is None or 'hitch' in name
-    result = plan(start, goal, mode=mode, duration=1.0, time_limit=20.0)
+    # route=False: the chain itself (a gentle chain may give way to a cheaper route).
+    result = plan(start, goal, mode=mode, duration=1.0, time_limit=20.0, route=False)
     assert result.reason.startswith('chain of')
     assert len(result.segments) >= 2
     assert len({seg.pattern for seg in result.segments}) >= 2

@@ -283,6 +283,28 @@ def test_a_costly_gentle_plan_gives_way_to_a_cheaper_route():
     assert configuration_error(trajectory.final, goal) <= 1e-7
 
 
+# Pair 285 of the 500-pair benchmark (one trailer): its one-segment gentle plan costs
+# 141 at T = 1 s, between the one-trailer threshold and the general one; the route 27.
+_ONE_TRAILER_GENTLE = ([-0.9086495983018745, -0.16649188589768826, 0.6093067255382969,
+                        -0.2682114062155081],
+                       [0.48912088939586784, 0.7231998003763183, 0.6769130162069743,
+                        2.2453371469086103])
+
+
+@pytest.mark.timeout(120)
+def test_one_trailer_compares_with_the_route_from_a_lower_effort():
+    start, goal = (np.array(v) for v in _ONE_TRAILER_GENTLE)
+    first = plan(start, goal, mode='gentle', duration=1.0, route=False)
+    assert (planner_module.ROUTE_COMPARISON_EFFORT_ONE_TRAILER < first.effort
+            < planner_module.ROUTE_COMPARISON_EFFORT)
+    result = plan(start, goal, mode='gentle', duration=1.0)
+    threshold = f'{planner_module.ROUTE_COMPARISON_EFFORT_ONE_TRAILER:g}'
+    assert f'at 1 s, more than {threshold}); the route has effort' in result.reason
+    assert result.effort < 0.5 * first.effort
+    trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
+    assert configuration_error(trajectory.final, goal) <= 1e-7
+
+
 _FIGURE_1 = ([0.0, 0.0, 0.0, 0.0, math.pi / 4], [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4])
 
 

@@ -42,7 +42,8 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    middle of less effort.
 5c. **Gentle plans against the route.** In the gentle mode, a plan found in one chart
    or a chain of charts whose effort is high (above :data:`ROUTE_COMPARISON_EFFORT` at a
-   duration of 1 s: gentle segments that graze chart boundaries) is compared with the
+   duration of 1 s, :data:`ROUTE_COMPARISON_EFFORT_ONE_TRAILER` for one trailer: gentle
+   segments that graze chart boundaries) is compared with the
    straightening route, planned in the time left, and the plan of less effort is kept.
 6. **Time scaling.** Each segment is planned on s ∈ [0, 1]; it executes on
    [t_k, t_k + T_k]. Minimal mode: s = (t − t_k) / T_k, commands divided by T_k; T is
@@ -1207,6 +1208,18 @@ def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
 #: less in three (653 -> 361, 465 -> 312, 375 -> 268) and more in three (435 -> 844,
 #: 475 -> 3683, 457 -> 902).
 ROUTE_COMPARISON_EFFORT = 250.0
+#: The same threshold for one trailer, whose route is short and cheap to plan (about
+#: 0.3 s of CPU against seconds from three trailers on). On the 100 one-trailer pairs
+#: of the 500-pair benchmark (median effort 23), 60 instead of 250 found a cheaper
+#: route for 9 plans (141 -> 27, 102 -> 38, 110 -> 45 among them) and cost 9 % more
+#: CPU; 0 found 14 for 2.6 times the CPU. For two trailers 100 found 10 cheaper plans,
+#: by 1 to 42 % (median 16 %), for 33 % more CPU, and 250 stays.
+ROUTE_COMPARISON_EFFORT_ONE_TRAILER = 60.0
+
+
+def _route_comparison_effort(trailers: int) -> float:
+    """Return the effort at 1 s above which a gentle plan is compared with the route."""
+    return ROUTE_COMPARISON_EFFORT_ONE_TRAILER if trailers == 1 else ROUTE_COMPARISON_EFFORT
 
 
 #: Relative margin by which a warped segment timed by the velocity limits is longer than
@@ -1356,7 +1369,7 @@ def _compare_with_route(
     will be timed (∫(v1² + v2²) dt at
     each plan's own duration: with velocity limits the longer plan is also the slower
     one). A plan whose effort times duration is at most :data:`ROUTE_COMPARISON_EFFORT`
-    is returned at once.
+    (:data:`ROUTE_COMPARISON_EFFORT_ONE_TRAILER` for one trailer) is returned at once.
     Otherwise the straightening route is planned in the time left
     (:func:`_route_with_gains`), and the plan of less effort is returned, the route's
     with a reason that gives both efforts. The first plan is kept when the route fails
@@ -1368,13 +1381,14 @@ def _compare_with_route(
     except UnreachableError:
         return pieces, reason  # the plan's own time scaling reports it
     at_one_second = effort * sum(durations)
-    if not at_one_second > ROUTE_COMPARISON_EFFORT:
+    threshold = _route_comparison_effort(len(za) - 3)
+    if not at_one_second > threshold:
         return pieces, reason
     try:
         route_pieces, route_reason = _route_with_gains(
             za, zb, 'gentle', hitch_length, deadline, allow_fold,
             f'the gentle plan ({_short(reason, 120)}) has effort {effort:.4g} '
-            f'({at_one_second:.4g} at 1 s, more than {ROUTE_COMPARISON_EFFORT:g})')
+            f'({at_one_second:.4g} at 1 s, more than {threshold:g})')
         route_effort = _time_scaling(route_pieces, hitch_length, *timing, warp)[1]
     except (TrailerPlannerError, np.linalg.LinAlgError):
         return pieces, reason
@@ -1433,8 +1447,8 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         the time limit (a quarter for four trailers, a tenth from five on). In the gentle
         mode the route is also planned, in the time left, where the plan found in the
         charts (one chart or a chain) costs more than :data:`ROUTE_COMPARISON_EFFORT` at
-        a duration of 1 s, and the plan of less effort is returned (its reason gives both
-        efforts).
+        a duration of 1 s (:data:`ROUTE_COMPARISON_EFFORT_ONE_TRAILER` for one trailer),
+        and the plan of less effort is returned (its reason gives both efforts).
     time_warp : bool, optional
         Whether to choose the pace along each segment's path (:mod:`.warp`): with a
         duration, constant speed along the path (the least effort of that path); with
