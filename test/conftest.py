@@ -28,7 +28,7 @@ os.environ.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
 import rclpy  # noqa: E402  (after the environment is set)
 from rclpy.callback_groups import ReentrantCallbackGroup  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
@@ -71,16 +71,24 @@ class Harness:
         try:
             self.executor.spin()
         except Exception as error:  # shut down under our feet at teardown, or a real fault
-            if not self._closing:
+            if not (self._closing or isinstance(error, ExternalShutdownException)
+                    and not self.context.ok()):
                 self.spin_error = error
 
     def detach(self, node: Node) -> None:
-        """Take ``node`` off the executor: it stops publishing and answering.
+        """Take ``node`` off the executor: its timers, subscriptions and services stop.
 
-        The node itself is destroyed at teardown: destroying it while the executor
-        thread may still hold its ready entities from the last wait is a race.
+        (Threads of its own, such as the planner's planning thread, go on.) The node is
+        not destroyed here: destroying it while the executor thread may still hold its
+        ready entities from the last wait is a race. Teardown destroys it, or the test
+        does once the executor has long moved on (:meth:`destroy`).
         """
         self.executor.remove_node(node)
+
+    def destroy(self, node: Node) -> None:
+        """Destroy a node taken off the executor by :meth:`detach` a while ago."""
+        self.nodes.remove(node)
+        node.destroy_node()
 
     def add(self, node: Node) -> Node:
         """Add a node to the executor (destroyed at teardown)."""
@@ -151,6 +159,9 @@ class Harness:
             self.executor.shutdown(timeout_sec=5.0)
         except Exception:
             pass
+        # The spin thread ends with the shutdown: only then are the nodes destroyed
+        # (rclpy 7.1's shutdown does not wait for a callback in progress).
+        self._thread.join(timeout=5.0)
         for node in self.nodes:
             try:
                 node.destroy_node()

@@ -246,9 +246,7 @@ def test_stale_configuration_stops_and_recovers(harness, fake_planner):
     refused = harness.trigger(plan_name(harness))
     assert not refused.success
     assert json.loads(refused.message)['error'] == 'StaleConfiguration'
-    # Long off the executor now: destroying it races with nothing.
-    sim.destroy_node()
-    harness.nodes.remove(sim)
+    harness.destroy(sim)  # long off the executor now: destroying it races with nothing
     harness.add(TrailerSimulatorNode(
         namespace=harness.namespace, context=harness.context,
         parameter_overrides=harness.overrides({'publish_clock': False})))

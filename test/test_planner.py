@@ -121,8 +121,10 @@ CHAIN_CASES = {
 def test_chains_of_charts(name, mode):
     start, goal = (np.array(v) for v in CHAIN_CASES[name])
     assert select_chart(start, goal) is None or 'hitch' in name
-    # route=False: the chain itself (a gentle chain may give way to a cheaper route).
-    result = plan(start, goal, mode=mode, duration=1.0, time_limit=20.0, route=False)
+    # The gentle mode without the route: a gentle chain may give way to a cheaper route
+    # (and then has the whole time limit); the minimal mode tries the route only after.
+    result = plan(start, goal, mode=mode, duration=1.0, time_limit=20.0,
+                  route=mode == 'minimal')
     assert result.reason.startswith('chain of')
     assert len(result.segments) >= 2
     assert len({seg.pattern for seg in result.segments}) >= 2
