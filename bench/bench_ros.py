@@ -199,16 +199,23 @@ def jitter(node, executor, seconds: float, step: float) -> dict:
         response = first_plan(executor, plan)
         assert response is not None and response.success, response
         start = len(received)
-        # Only the first plan's commands: its end (the stop, the final correction's plan)
-        # is not a period of a maneuver.
+        # For the first plan's duration from its first moving command: the plan's end
+        # (the stop, the final correction's plan) is not a period of a maneuver.
         duration = float(json.loads(response.message)['duration'])
         seconds = min(seconds, duration)
         spin_until(executor, lambda: False, seconds)
         # From the first moving command on, every command: a replan's hold publishes
-        # zero velocity on the same timer, and those periods count like any other.
+        # zero velocity on the same timer, and those periods count like any other. A
+        # new plan starts with one zero command from the planning thread, stamped at
+        # (within a microsecond of) the hold's last grid point: not a period of the
+        # timer, so a message stamped within half a period of the last one kept is left
+        # out.
         first = next((k for k in range(start, len(received)) if received[k][2] != 0.0),
                      len(received))
-        moving = received[first:]
+        moving: list = []
+        for r in received[first:]:
+            if not moving or r[1] > moving[-1][1] + 5e6:
+                moving.append(r)
         if moving:
             end = moving[0][1] + (duration - 0.05) * 1e9
             moving = [r for r in moving if r[1] <= end]

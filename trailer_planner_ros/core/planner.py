@@ -43,8 +43,8 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
 5c. **Gentle plans against the route.** In the gentle mode, a plan found in one chart
    or a chain of charts whose effort is high (above :data:`ROUTE_COMPARISON_EFFORT` at a
    duration of 1 s, :data:`ROUTE_COMPARISON_EFFORT_ONE_TRAILER` for one trailer: gentle
-   segments that graze chart boundaries) is compared with the
-   straightening route, planned in the time left, and the plan of less effort is kept.
+   segments that graze chart boundaries) is compared with the straightening route,
+   planned in the time left, and the plan of less effort is kept.
 6. **Time scaling.** Each segment is planned on s ∈ [0, 1]; it executes on
    [t_k, t_k + T_k]. Minimal mode: s = (t − t_k) / T_k, commands divided by T_k; T is
    given (shared between segments in proportion to their peak commands), or the
@@ -1211,9 +1211,10 @@ ROUTE_COMPARISON_EFFORT = 250.0
 #: The same threshold for one trailer, whose route is short and cheap to plan (about
 #: 0.3 s of CPU against seconds from three trailers on). On the 100 one-trailer pairs
 #: of the 500-pair benchmark (median effort 23), 60 instead of 250 found a cheaper
-#: route for 9 plans (141 -> 27, 102 -> 38, 110 -> 45 among them) and cost 9 % more
-#: CPU; 0 found 14 for 2.6 times the CPU. For two trailers 100 found 10 cheaper plans,
-#: by 1 to 42 % (median 16 %), for 33 % more CPU, and 250 stays.
+#: route for 9 plans (141 -> 27, 102 -> 38, 111 -> 45 among them) and cost 9 % more
+#: CPU (the two thresholds one after the other); 0 found 14 for 2.6 times the CPU. For
+#: two trailers 100 found 10 cheaper plans, by 1 to 42 % (median 16 %), for 33 % more
+#: CPU, and 250 stays.
 ROUTE_COMPARISON_EFFORT_ONE_TRAILER = 60.0
 
 
