@@ -7,8 +7,10 @@ scripts, else ``python -m``) and measures from this process:
   median and p95 over ``--calls`` calls, each followed by ``~/cancel``; with the
   planner's own ``planning_time_s`` so that the ROS overhead is visible;
 * the cmd_vel period at 100 Hz (wall clock, no simulated time): receipt-time
-  intervals over ``--seconds`` s of a maneuver, |interval − 10 ms| p50/p99/max, and
-  the same for the header stamps;
+  intervals from the first moving command on, over ``--seconds`` s or the first plan's
+  duration if shorter (a replan's zero-velocity hold included, the one zero command
+  that starts the new plan left out), |interval − 10 ms| p50/p99/max, and the same for
+  the header stamps;
 * optionally (``--rates``) the final configuration error of the paper's Figure 1
   executed at several command rates, in lock-step simulated time.
 
