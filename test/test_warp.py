@@ -7,7 +7,7 @@ import pytest
 
 from trailer_planner_ros.core import (ConfigurationError, Segment, UnreachableError, execute,
                                       plan)
-from trailer_planner_ros.core.planner import WARP_LIMIT_MARGIN
+from trailer_planner_ros.core.timing import WARP_LIMIT_MARGIN
 from trailer_planner_ros.core.warp import (WARP_TOLERANCE, TimeWarp, euclidean_weight,
                                            fit_warps, limit_weight)
 
@@ -226,14 +226,14 @@ def test_warp_with_duration_and_one_limit(limit):
 def test_a_fit_that_missed_a_peak_leaves_the_segment_unwarped(monkeypatch):
     # Stand-in: fits that never came near the summary's peaks.
     import dataclasses
-    import trailer_planner_ros.core.planner as planner_module
-    fit_warps_real = planner_module.fit_warps
+    import trailer_planner_ros.core.timing as timing_module
+    fit_warps_real = timing_module.fit_warps
 
     def blind(evaluate, count, weight):
         return [dataclasses.replace(fit, seen_v1=0.0) for fit in
                 fit_warps_real(evaluate, count, weight)]
 
-    monkeypatch.setattr(planner_module, 'fit_warps', blind)
+    monkeypatch.setattr(timing_module, 'fit_warps', blind)
     result = plan(*FIGURE_1, duration=1.0)
     assert all(seg.warp is None for seg in result.segments)
     assert result.effort == pytest.approx(plan(*FIGURE_1, duration=1.0,

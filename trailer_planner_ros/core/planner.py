@@ -49,7 +49,7 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    [t_k, t_k + T_k]. Minimal mode: s = (t − t_k) / T_k, commands divided by T_k; T is
    given (shared between segments in proportion to their peak commands), or the
    smallest that keeps |v1| ≤ max_yaw_rate and |v2| ≤ max_speed. Gentle mode: a time
-   warp s = w((t − t_k) / T_k) per segment (:mod:`.warp`, :func:`_warped_scaling`):
+   warp s = w((t − t_k) / T_k) per segment (:mod:`.warp`, :func:`.timing.time_scaling`):
    with T, constant speed along each path and T shared in proportion to √(effort) (the
    least effort of the paths), unless that breaks a limit; otherwise (and without T)
    one limit reached all along, each segment as short as that allows, stretched to T
@@ -87,13 +87,11 @@ from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
 from .route import (STEERING_GAIN, LineTracking, MeanHeading, SteeringLaw, car_position,
                     drive_forward, forward_motion, forward_way_points, track_line)
-from .segment import (Segment, unit_commands, unit_commands_many, unit_summaries,
-                      warped_efforts)
+from .segment import Segment, unit_commands, unit_summaries
 from .sensitivity import SAMPLES as GAIN_SAMPLES, closed_loop_gain
 from .solver import (iter_meeting_points, minimal_structure, project_to_endpoint,
                      solve_minimal)
-from .warp import (WARP_TOLERANCE, TimeWarp, WarpFit, Weight, euclidean_weight, fit_warps,
-                   limit_weight)
+from .timing import Piece as _Piece, time_scaling as _time_scaling
 
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
            'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN']
@@ -198,21 +196,6 @@ _ROUTE_END_TOLERANCE = 0.1 * GOAL_TOLERANCE
 #: pieces projected to _MOTION_FALLBACK_TOLERANCE): half of GOAL_TOLERANCE, so that a
 #: plan whose last piece meets it passes the plan's own end check.
 _PIECE_END_TOLERANCE = 0.5 * GOAL_TOLERANCE
-
-
-class _Piece:
-    """A unit-model segment before time scaling, with what its checks measured."""
-
-    def __init__(self, chart: Chart, trajectory: KRTrajectory, reason: str,
-                 method: str, gain: float, margin: float) -> None:
-        self.chart = chart
-        self.trajectory = trajectory
-        self.reason = reason
-        self.method = method
-        self.gain = gain  # its closed-loop gain (sensitivity.closed_loop_gain)
-        self.margin = margin  # Segment.min_margin()[0] (it does not depend on time scaling)
-        # unit_summaries(...) of this piece (peaks, effort), when a ranking needed it
-        self.summary: tuple[float, float, float] | None = None
 
 
 def _positive(value: float | None, name: str, unit: str, required: bool = False
@@ -895,7 +878,7 @@ def _gentle_middle(a: np.ndarray, b: np.ndarray, hitch_length: float, deadline: 
 def _effort_at_one_second(pieces: list[_Piece], hitch_length: float) -> float:
     """Return the effort ∫(v1² + v2²) dt of the pieces timed to 1 s in all (step 6).
 
-    Warped (:func:`_warped_scaling`), as the gentle mode times its plans by default (so
+    Warped (:func:`.timing.time_scaling`), as the gentle mode times its plans by default (so
     also with ``plan(time_warp=False)``: it ranks the route's middles, a proxy there);
     inf where it cannot be evaluated (a path that overflows).
     """
@@ -1223,141 +1206,6 @@ def _route_comparison_effort(trailers: int) -> float:
     return ROUTE_COMPARISON_EFFORT_ONE_TRAILER if trailers == 1 else ROUTE_COMPARISON_EFFORT
 
 
-#: Relative margin by which a warped segment timed by the velocity limits is longer than
-#: the duration at which its commands reach a limit on the fit's points (between those
-#: points the warped commands may rise a little above their level, see :mod:`.warp`).
-WARP_LIMIT_MARGIN = 1e-3
-
-
-def _time_scaling(pieces: list[_Piece], hitch_length: float, total: float | None,
-                  speed: float | None, yaw: float | None, warp: bool = False
-                  ) -> tuple[list[float], float, list[TimeWarp | None]]:
-    """Return a candidate plan's segment durations (s), its effort and its time warps.
-
-    The effort is ∫(v1² + v2²) dt. From each segment's peak commands on the unit model
-    (step 6 of :func:`plan`). The peaks and the efforts of all segments are evaluated
-    together (one compiled pass per chart pattern and round: a route plan has tens of
-    segments), except those already known from a ranking of candidates; every piece
-    keeps its summary.
-
-    Without ``warp`` every segment keeps the pace of its polynomial controls (the warps
-    are None). Without ``total``, each segment gets the shortest duration within the
-    limits; with it, ``total`` is shared in proportion to those needs, and
-    UnreachableError is raised when that breaks a given limit.
-
-    With ``warp``, see :func:`_warped_scaling`.
-    """
-    summaries = unit_summaries([(piece.chart, piece.trajectory) for piece in pieces],
-                               hitch_length, known=[piece.summary for piece in pieces])
-    for piece, summary in zip(pieces, summaries):
-        piece.summary = summary
-    if warp:
-        return _warped_scaling(pieces, summaries, hitch_length, total, speed, yaw)
-    peaks = [(v1, v2) for v1, v2, _ in summaries]
-    need = [max(v1 / (yaw or 1.0), v2 / (speed or 1.0)) for v1, v2 in peaks]
-    need = [max(value, 1e-12) for value in need]
-    if total is None:
-        durations = need
-    else:
-        durations = [total * value / sum(need) for value in need]
-        if speed is not None or yaw is not None:
-            shortest = sum(need) if speed is not None and yaw is not None else None
-            over = [(v1 / d, v2 / d) for (v1, v2), d in zip(peaks, durations)]
-            if _too_fast(over, speed, yaw):
-                hint = f'; it needs at least {shortest:.6g} s' if shortest else ''
-                raise UnreachableError(f'duration {total:g} s is too short for the velocity '
-                                       f'limits{hint}')
-    effort = sum(unit / d for (_, _, unit), d in zip(summaries, durations))
-    return durations, effort, [None] * len(pieces)
-
-
-def _too_fast(commands: list[tuple[float, float]], speed: float | None,
-              yaw: float | None) -> bool:
-    """Whether a pair of peak commands (|v1|, |v2|) breaks a given limit."""
-    return any((yaw is not None and a > yaw * (1 + 1e-9))
-               or (speed is not None and b > speed * (1 + 1e-9)) for a, b in commands)
-
-
-def _warped_scaling(pieces: list[_Piece], summaries: list[tuple[float, float, float]],
-                    hitch_length: float, total: float | None, speed: float | None,
-                    yaw: float | None) -> tuple[list[float], float, list[TimeWarp | None]]:
-    """Time the pieces with warps (:mod:`.warp`): least effort, or fastest in the limits.
-
-    1. With ``total``: every segment at constant speed along its path (the least effort
-       of that path), and ``total`` shared in proportion to √(unit effort) of each (the
-       least effort of the sum, Σ E_i / T_i with Σ T_i = T). Kept if within the given
-       limits.
-    2. Otherwise (no ``total``, or 1 breaks a limit): every segment at the pace where one
-       limit or the other is reached everywhere, each as short as that allows (times
-       1 + :data:`WARP_LIMIT_MARGIN`); with ``total`` stretched in proportion to it, and
-       UnreachableError when ``total`` is shorter than their sum.
-
-    A fit that missed a narrow peak of a segment's commands (its points never came
-    within :data:`.warp.WARP_TOLERANCE` of the peak in the summary) leaves that segment
-    at the pace of its polynomial controls.
-    """
-    items = [(piece.chart, piece.trajectory) for piece in pieces]
-
-    def evaluate(indices: list[int], grids: list[np.ndarray]
-                 ) -> list[tuple[np.ndarray, np.ndarray]]:
-        values = unit_commands_many([items[i] for i in indices], grids)
-        return [(v1, hitch_length * v2) for v1, v2 in values]
-
-    def fitted(weight: Weight) -> list[WarpFit | None]:
-        fits = fit_warps(evaluate, len(items), weight)
-        return [None if (fit.seen_v1 < (1.0 - WARP_TOLERANCE) * p1
-                         or fit.seen_v2 < (1.0 - WARP_TOLERANCE) * p2) else fit
-                for fit, (p1, p2, _) in zip(fits, summaries)]
-
-    limited = speed is not None or yaw is not None
-    if total is not None:
-        # Step 1: least effort. Unit efforts E_i and peaks (unit time) of each segment.
-        fits = fitted(euclidean_weight)
-        unit = [fit.effort if fit else summary[2] for fit, summary in zip(fits, summaries)]
-        roots = [math.sqrt(max(value, 1e-300)) for value in unit]
-        durations = [total * root / sum(roots) for root in roots]
-        # (the fits' peaks are on their points: between them the warped commands may
-        # rise by up to WARP_LIMIT_MARGIN, as in step 2)
-        peaks = [(fit.peak_v1 * (1.0 + WARP_LIMIT_MARGIN), fit.peak_v2 * (1.0 + WARP_LIMIT_MARGIN))
-                 if fit else summary[:2] for fit, summary in zip(fits, summaries)]
-        if not (limited and _too_fast([(a / d, b / d) for (a, b), d
-                                       in zip(peaks, durations)], speed, yaw)):
-            return _warped_effort(pieces, fits, summaries, durations, hitch_length)
-    # Step 2: fastest within the limits, stretched to ``total`` if given.
-    weight = limit_weight(speed, yaw)
-    fits = fitted(weight)
-    need = [fit.level * (1.0 + WARP_LIMIT_MARGIN) if fit
-            else float(weight(np.array(summary[0]), np.array(summary[1])))
-            for fit, summary in zip(fits, summaries)]
-    need = [max(value, 1e-12) for value in need]
-    durations = need
-    if total is not None:
-        if sum(need) > total * (1.0 + 1e-12):
-            raise UnreachableError(f'duration {total:g} s is too short for the velocity '
-                                   f'limits; it needs at least {sum(need):.6g} s')
-        durations = [total * value / sum(need) for value in need]
-    return _warped_effort(pieces, fits, summaries, durations, hitch_length)
-
-
-def _warped_effort(pieces: list[_Piece], fits: list[WarpFit | None],
-                   summaries: list[tuple[float, float, float]], durations: list[float],
-                   hitch_length: float) -> tuple[list[float], float, list[TimeWarp | None]]:
-    """Return the durations, the effort on the accurate rule and the warps of a timing.
-
-    The warped segments' unit efforts by :func:`.segment.warped_efforts` (the fits'
-    Simpson values choose the durations only); the others' from their summaries.
-    """
-    unit = [summary[2] for summary in summaries]
-    warped = [k for k, fit in enumerate(fits) if fit is not None]
-    values = warped_efforts([(pieces[k].chart, pieces[k].trajectory,
-                              fits[k].warp) for k in warped],  # type: ignore[union-attr]
-                            hitch_length)
-    for k, value in zip(warped, values):
-        unit[k] = value
-    return (durations, sum(e / d for e, d in zip(unit, durations)),
-            [fit.warp if fit else None for fit in fits])
-
-
 def _compare_with_route(
         pieces: list[_Piece], reason: str, za: np.ndarray, zb: np.ndarray,
         hitch_length: float, deadline: float, allow_fold: bool,
@@ -1366,7 +1214,7 @@ def _compare_with_route(
     """Gentle mode: return the plan found in the charts, or the route's where it costs less.
 
     ``timing`` is the plan's (duration, max_speed, max_yaw_rate) and ``warp`` whether it
-    is warped; the efforts compared are those of :func:`_time_scaling`, as each plan
+    is warped; the efforts compared are those of :func:`.timing.time_scaling`, as each plan
     will be timed (∫(v1² + v2²) dt at
     each plan's own duration: with velocity limits the longer plan is also the slower
     one). A plan whose effort times duration is at most :data:`ROUTE_COMPARISON_EFFORT`
@@ -1541,7 +1389,7 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
                 pieces, reason, unit_start, unit_goal, length, deadline, bool(allow_fold),
                 (total, speed, yaw), bool(time_warp))
 
-    # Step 6: time scaling (:func:`_time_scaling`), with a warp per segment or none.
+    # Step 6: time scaling (:func:`.timing.time_scaling`), with a warp per segment or none.
     durations, effort, warps = _time_scaling(pieces, length, total, speed, yaw,
                                              bool(time_warp))
     segments = []
