@@ -343,13 +343,13 @@ def _stacked_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 #: Most Chebyshev points of :meth:`EndpointMap.propagate_at_nodes` in
 #: :meth:`EndpointMap.endpoint_jacobian`: its quadratures are dense (K, K) products, so
-#: with derivative rows it is the slower form from about K = 170 on (measured: 1.6 to
-#: 1.8 times faster up to K = 70, as fast at K = 170, 1.2 times slower at K = 274).
+#: with derivative rows it becomes the slower form as K grows; above this limit the
+#: coefficient form is used (evidence in docs/tuning.md).
 NODE_LIMIT = 128
 #: Most Chebyshev points of the values form in :meth:`EndpointMap.endpoint` (values
-#: alone, no derivative rows: measured 1.2 to 4 times faster than the coefficient form
-#: from K = 6 to K = 274). Above it the coefficient form, which keeps no (K, K) table
-#: (1.2 MB at this limit, per cached map).
+#: alone, no derivative rows, where the values form is the faster one at every K
+#: tried). Above it the coefficient form, which keeps no (K, K) table (1.2 MB at this
+#: limit, per cached map).
 VALUE_NODE_LIMIT = 384
 
 
@@ -512,7 +512,7 @@ class EndpointMap:
         a product is then a product of values (Leibniz rule for the derivative rows)
         and a quadrature one matrix product (:class:`_NodeTables`). Fewer and
         cheaper array operations than the coefficient form; the results agree with it
-        to rounding (relative 1e-16 to 1e-14, measured up to K = 274).
+        to rounding (relative differences of 1e-16 to 1e-14, test/test_quadrature.py).
 
         Returns
         -------

@@ -15,10 +15,9 @@ the unit model) and steers towards the mean heading of its trailers, v1 = −k (
 with θ̄ = (θ0 + … + θ_{n−1}) / n (continuous angles) and k = :data:`STEERING_GAIN`, and
 the trailers align behind it (forward motion is the stable direction of the n-trailer).
 With the wheel held straight instead (v1 = 0), a strongly bent train often folds a hitch
-on the way: 27 of 200 random four-trailer and 51 of 200 five-trailer configurations of
-the issue's benchmark set (hitch angles in [−2, 2]); with this law none of them folds,
-and the trains are straight after 4 to 5 hitch lengths in the median instead of 7 to 8
-(measured; n = 1 … 3: none folds either). A plan from
+on the way; steering towards the mean heading folds none of the random benchmark's
+configurations (hitch angles in [−2, 2]) and straightens the trains sooner
+(docs/tuning.md, ``STEERING_GAIN``). A plan from
 ``start`` to ``goal`` can then go start → (forward) → the straightened start → (a
 chain between two almost straight trains) → the straightened goal → (the goal's forward
 motion run backwards) → goal, every span a short one.
@@ -41,9 +40,9 @@ __all__ = ['ForwardPath', 'LineTracking', 'MeanHeading', 'STEERING_GAIN', 'Steer
            'car_position', 'drive_forward', 'forward_curvature', 'forward_motion',
            'forward_way_points', 'track_line']
 
-#: Gain k of the forward steering law v1 = −k (θn − θ̄) v2 (1/hitch length). Measured on
-#: the 400 four- and five-trailer configurations above: k = 0 folds 78, k = 1 folds 16,
-#: k = 3 folds 1, k = 5 folds none.
+#: Gain k of the forward steering law v1 = −k (θn − θ̄) v2 (1/hitch length): the
+#: smallest of the gains tried under which no configuration of the random benchmark
+#: folds a hitch (docs/tuning.md).
 STEERING_GAIN = 5.0
 
 

@@ -33,18 +33,18 @@ __all__ = ['Segment', 'adaptive_rule', 'adaptive_rules', 'first_round_points', '
 
 #: Most Gauss–Newton trial steps of :meth:`Segment.reanchored` (a small correction
 #: converges in one or two; a straightening route's motion segment, u1 and u2 of degree
-#: 16, once needed more than 20 to reach the fallback tolerance, and did within 40).
+#: 16, may need more than 20 to reach the fallback tolerance; docs/tuning.md).
 REANCHOR_ITERATIONS = 40
 #: Relative end-point residual a re-anchored segment is held to when 1e-12 is below
 #: the rounding of its end-point map: an error of this order at the segment's end, which
-#: the next segment's re-anchoring corrects. 1e-9: motion segments of the straightening
-#: route (u1 and u2 of degree 16) stalled between 1.2e-10 and 9.5e-10 in four closed-loop
-#: executions of four-trailer plans (one-off trials).
+#: the next segment's re-anchoring corrects. 1e-9 lies just above where the damped steps
+#: stall on the straightening route's motion segments (u1 and u2 of degree 16; evidence
+#: in docs/tuning.md).
 REANCHOR_FALLBACK_TOLERANCE = 1e-9
 #: Plain Gauss–Newton steps of :meth:`Segment.reanchored`'s last two attempts (after both
 #: damped ones failed): as for the route's motion pieces (:func:`.solver.project_to_endpoint`
-#: ``undamped_steps``). A five-trailer route plan's closed-loop execution stalled at a
-#: relative residual of 2e-8 with the damped steps alone.
+#: ``undamped_steps``): where the damped steps stall along nearly singular directions,
+#: plain steps converge quadratically (docs/tuning.md).
 REANCHOR_UNDAMPED_STEPS = 12
 
 

@@ -38,10 +38,9 @@ from .quadrature import KRTrajectory
 
 __all__ = ['segment_sensitivity', 'chain_gain', 'closed_loop_gain']
 
-#: Samples of s ∈ [0, 1] for the quadratures and the maximum. On 72 plans (n = 1..3,
-#: both modes, gains 2 to 8e4) the gain on 257 samples was within 1 % of the gain on
-#: 4097 (on 129 within 2 %), well inside the bound's factor-of-two separation of plans
-#: that reach the goal from plans that miss it.
+#: Samples of s ∈ [0, 1] for the quadratures and the maximum: enough that the sampled
+#: gain is within about 1 % of a finely sampled one, well inside the factor of two that
+#: separates plans that reach the goal from plans that miss it (docs/tuning.md).
 SAMPLES = 257
 
 #: Relative step of the central differences of ψ.

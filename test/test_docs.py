@@ -1,0 +1,141 @@
+"""The documentation stays short, generated where it quotes results, and free of diaries.
+
+* README.md has at most :data:`README_LINES` lines, reaches a ROS maneuver (``ros2
+  service call``) before line :data:`ROS_BY_LINE`, and links every headline figure to
+  docs/benchmarks.md.
+* docs/benchmarks.md is what ``scripts/render_benchmarks.py`` renders from
+  bench/results/, and every result carries a well-formed report.
+* The package's comments and strings say what the code does, not its history: none of
+  :data:`DIARY` occurs in them (benchmark anecdotes, pair numbers, issue numbers).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import io
+import json
+from pathlib import Path
+import re
+import tokenize
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+README_LINES = 250
+ROS_BY_LINE = 120
+
+#: Phrases of a lab notebook: when something happened, which benchmark pair or issue it
+#: was, what a number went from and to. Each is a regular expression (case-insensitive)
+#: matched in comments and string literals of trailer_planner_ros/**/*.py.
+DIARY = (
+    r'\blast round\b', r'\bthis round\b', r'\bround before\b', r'\brounds? ago\b',
+    r'\bthis session\b', r'\blast session\b', r'\bin a fast spell\b',
+    r'\bissues? #?\d+', r"\bthe issue'?s?\b",
+    r'\bpairs? \d+\b', r'\bbenchmark pairs\b', r'\b\d+ benchmark\b',
+    r'\b\d+ of (?:the )?\d+ (?:cases|pairs|plans|samples|runs)\b',
+    r'\bon \d+ (?:cases|pairs|plans|samples)\b',
+    r'\bwas \d', r'\(was\b', r'\bused to be\b',
+    r'\bone-off\b', r'\btried this\b', r'\bdid not help\b',
+    r'\d ?(?:->|→) ?\d',
+    r'\bmeasured[:,]? (?:\d|about|up to)',
+)
+_DIARY = re.compile('|'.join(DIARY), re.IGNORECASE)
+
+#: Sources whose cleaning their owner has still to commit: each is reported as an
+#: expected failure while it has diary phrases, and fails once it is clean, so that
+#: its entry goes.
+PENDING_CLEANUP = frozenset({
+    'trailer_planner_ros/cli.py',
+    'trailer_planner_ros/core/gentle.py',
+    'trailer_planner_ros/core/planner.py',
+    'trailer_planner_ros/core/solver.py',
+})
+
+SOURCES = sorted(str(path.relative_to(ROOT))
+                 for path in (ROOT / 'trailer_planner_ros').rglob('*.py'))
+
+
+def _load(name: str, path: Path):
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def diary_phrases(text: str) -> list[tuple[int, str]]:
+    """Return (line, phrase) for every diary phrase in the comments and strings of ``text``."""
+    hits = []
+    for token in tokenize.generate_tokens(io.StringIO(text).readline):
+        if token.type not in (tokenize.COMMENT, tokenize.STRING):
+            continue
+        for offset, line in enumerate(token.string.splitlines()):
+            hits += [(token.start[0] + offset, match.group(0))
+                     for match in _DIARY.finditer(line)]
+    return hits
+
+
+def test_readme_is_short_and_reaches_ros_early() -> None:
+    lines = (ROOT / 'README.md').read_text(encoding='utf-8').splitlines()
+    assert len(lines) <= README_LINES, f'README.md has {len(lines)} lines'
+    calls = [k + 1 for k, line in enumerate(lines) if 'ros2 service call' in line]
+    assert calls and calls[0] < ROS_BY_LINE, 'the first ros2 service call comes too late'
+
+
+def test_readme_headline_figures_link_to_their_benchmarks() -> None:
+    text = (ROOT / 'README.md').read_text(encoding='utf-8')
+    section = text.split('## Headline figures', 1)[1].split('\n## ', 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith('| ')][1:]
+    assert rows, 'no headline figures table'
+    page = (ROOT / 'docs' / 'benchmarks.md').read_text(encoding='utf-8')
+    for row in rows:
+        anchors = re.findall(r'\(docs/benchmarks\.md#([\w-]+)\)', row)
+        assert anchors, f'a figure without a link to docs/benchmarks.md: {row}'
+        for anchor in anchors:
+            assert f'\n## {anchor}\n' in page, f'docs/benchmarks.md has no section {anchor}'
+
+
+def test_benchmarks_page_is_rendered_from_the_results() -> None:
+    renderer = _load('render_benchmarks', ROOT / 'scripts' / 'render_benchmarks.py')
+    page = (ROOT / 'docs' / 'benchmarks.md').read_text(encoding='utf-8')
+    assert page == renderer.render(), (
+        'docs/benchmarks.md differs from bench/results/; run '
+        'python scripts/render_benchmarks.py --write')
+
+
+def test_every_result_carries_a_valid_report() -> None:
+    report = _load('report', ROOT / 'bench' / 'report.py')
+    for path in sorted((ROOT / 'bench' / 'results').glob('*.json')):
+        document = json.loads(path.read_text(encoding='utf-8'))
+        assert isinstance(document, dict) and 'report' in document, path.name
+        report.validate(document['report'], path.name)
+
+
+def test_renderer_falls_back_for_results_without_a_report(tmp_path: Path) -> None:
+    renderer = _load('render_benchmarks', ROOT / 'scripts' / 'render_benchmarks.py')
+    (tmp_path / 'plain.json').write_text(json.dumps({'a': {'b': [1.5, 2]}, 'c': 'x'}))
+    (tmp_path / 'notes.md').write_text('# Title\n\n| k | v |\n|---|---|\n| 1 | 2 |\n')
+    page = renderer.render(tmp_path)
+    assert '\n## plain\n' in page and '| `a.b[0]` | 1.5 |' in page
+    assert '\n## notes\n' in page and '#### Title' in page and '| 1 | 2 |' in page
+    (tmp_path / 'bad.json').write_text(json.dumps({'report': {'title': 'no fields'}}))
+    with pytest.raises(ValueError, match='bad.json'):
+        renderer.render(tmp_path)
+
+
+def test_diary_phrases_are_recognised() -> None:
+    flagged = ['# 157.5 -> 112.4 last round', '"""Gentle plans (issue 3)."""',
+               '# it did on five-trailer pair 429', '# in 86 of 105 cases']
+    clean = ['# the warp spreads the peaks out', '"""Plan a pair (p, q) in one chart."""',
+             '# the gain is held to 1e5', 'x = "was"']
+    assert all(diary_phrases(text) for text in flagged)
+    assert not any(diary_phrases(text) for text in clean)
+
+
+@pytest.mark.parametrize('source', SOURCES)
+def test_sources_say_what_the_code_does_not_its_history(source: str) -> None:
+    hits = diary_phrases((ROOT / source).read_text(encoding='utf-8'))
+    if source in PENDING_CLEANUP:
+        if hits:
+            pytest.xfail(f'{source} awaits its owner\'s cleaning: {hits[:3]}')
+        pytest.fail(f'{source} is clean: remove it from PENDING_CLEANUP')
+    assert not hits, f'{source}: diary phrases {hits}'
