@@ -46,11 +46,8 @@ WARP_MAX_KNOTS = 513
 #: Floor of the weight, relative to its mean along the path (∫_0^1 g ds on the knots): a
 #: path that nearly stops (ṽ → 0, a cusp where the car reverses) is passed at most
 #: 1 / WARP_FLOOR times faster than the average pace, so that the commands turn round
-#: smoothly there instead of within a few milliseconds. 0.3: on the paper's Figures 1
-#: and 2 at max_speed = max_yaw_rate = 1 the largest change of a command in 10 ms falls
-#: from 1.06 and 1.35 to 0.22 and 0.21 (against a floor of 1e-3 of the largest weight),
-#: for plans of 10.1 s and 10.9 s instead of 10.0 s and 10.7 s; at T = 1 s the figures'
-#: efforts rise from 112.4 to 112.8 and from 131.1 to 132.5.
+#: smoothly there instead of within a few milliseconds, for plans a few percent longer
+#: at the limits and of about 1 % more effort at a given duration (docs/tuning.md).
 WARP_FLOOR = 0.3
 
 
@@ -318,7 +315,7 @@ def fit_warps(evaluate: Evaluate, count: int, weight: Weight) -> list[WarpFit]:
         open_ = still_open
         if not open_:
             break
-    assert all(fit is not None for fit in fits)  # (the last round finalises every fit)
+    assert all(fit is not None for fit in fits)  # (the final pass finalises every fit)
     return [fit for fit in fits if fit is not None]
 
 
