@@ -1,24 +1,32 @@
-"""Benchmark of the Kumpera–Ruiz chart (issue 2): construction and evaluation times.
+"""Benchmark of the Kumpera–Ruiz chart: construction and evaluation times.
 
-Run: ``python bench/bench_chart.py``. Construction is timed on a fresh cache for each
-(n, pattern) — the first use, which is what a planner pays once per pattern — for the
-main evaluation function (φ, ν, η, μ, ψ) and separately for the lazily built exact
-derivatives (Jacobian Dφ and ∂(ν, η, μ)/∂ζ, used by the tests and the gentle mode).
-Evaluation: φ + feedback at one point and at 10⁴ points, ψ likewise (medians).
+Run: ``python bench/bench_chart.py`` (writes ``bench/results/bench_chart.json``).
+Construction is timed on a fresh cache for each (n, pattern) — the first use, which is
+what a planner pays once per pattern — for the main evaluation function (φ, ν, η, μ,
+ψ) and separately for the lazily built exact derivatives (Jacobian Dφ and
+∂(ν, η, μ)/∂ζ, used by the tests and the gentle mode). Evaluation: φ + feedback at one
+point and at 10⁴ points, ψ likewise (medians).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import platform
+import os
+import sys
 import time
 import timeit
 
-import numpy as np
+# Construction is timed from scratch: no compiled formulas from the disk cache.
+os.environ['TRAILER_PLANNER_CACHE'] = 'off'
 
-from trailer_planner_ros.core import Chart, Pattern
-from trailer_planner_ros.core.chart import chart_functions
+import numpy as np  # noqa: E402
+
+from trailer_planner_ros.core import Chart, Pattern  # noqa: E402
+from trailer_planner_ros.core.chart import chart_functions  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import report  # noqa: E402  (bench/report.py)
 
 
 def alternating(n: int) -> Pattern:
@@ -38,16 +46,16 @@ def median_time(function, number: int, repeat: int = 7) -> float:
 
 
 def main() -> None:
-    """Print the construction and evaluation tables."""
+    """Print the construction and evaluation tables and write them with their report."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--max-trailers', type=int, default=8)
     parser.add_argument('--derivatives-up-to', type=int, default=6,
                         help='largest n whose exact derivatives are built (slow beyond 6)')
+    parser.add_argument('--out', default=str(report.RESULTS / 'bench_chart.json'))
     args = parser.parse_args()
-    print(f'machine: {platform.machine()}, {platform.processor() or "cpu"}, '
-          f'python {platform.python_version()}, numpy {np.__version__}')
-    print('\n| n | pattern | graph nodes | construction (first use) | derivatives |')
-    print('|---|---|---|---|---|')
+    machine = report.machine()
+    print(f'machine: {machine}')
+    construction = []
     for n in range(1, args.max_trailers + 1):
         pattern = alternating(n)
         chart_functions.cache_clear()
@@ -61,10 +69,9 @@ def main() -> None:
             derivs = f'{time.perf_counter() - started:.3f} s'
         else:
             derivs = 'not built'
-        print(f'| {n} | {pattern} | {functions.graph_size} | {build:.3f} s | {derivs} |')
-    print('\n| n | pattern | φ+feedback, 1 point | φ+feedback, 10⁴ points | ψ, 1 point | '
-          'ψ, 10⁴ points |')
-    print('|---|---|---|---|---|---|')
+        construction.append([n, pattern, functions.graph_size, f'{build:.3f} s', derivs])
+        print(f'n = {n}: {build:.3f} s, derivatives {derivs}', flush=True)
+    evaluation = []
     rng = np.random.default_rng(0)
     for n in (2, 5):
         pattern = alternating(n)
@@ -77,8 +84,23 @@ def main() -> None:
         many = median_time(lambda: chart.phi_and_feedback(batch), 5)
         psi_one = median_time(lambda: chart.psi(x), 2000)
         psi_many = median_time(lambda: chart.psi(xs), 5)
-        print(f'| {n} | {pattern} | {one * 1e6:.1f} µs | {many * 1e3:.2f} ms | '
-              f'{psi_one * 1e6:.1f} µs | {psi_many * 1e3:.2f} ms |')
+        evaluation.append([n, pattern, f'{one * 1e6:.1f} µs', f'{many * 1e3:.2f} ms',
+                           f'{psi_one * 1e6:.1f} µs', f'{psi_many * 1e3:.2f} ms'])
+    tables = [
+        report.table('Construction on first use of a pattern (φ, ψ, feedback) and of its '
+                     'exact derivatives',
+                     ['n', 'pattern', 'graph nodes', 'construction (first use)', 'derivatives'],
+                     construction),
+        report.table('Evaluation, medians (targets: one point for n = 2 ≤ 50 µs, 10⁴ points '
+                     '≤ 10 ms)',
+                     ['n', 'pattern', 'φ+feedback, 1 point', 'φ+feedback, 10⁴ points',
+                      'ψ, 1 point', 'ψ, 10⁴ points'], evaluation)]
+    print(report.markdown(tables))
+    report.write_result(args.out, {}, report.make_report(
+        'Kumpera–Ruiz chart: construction and evaluation times',
+        report.command('bench/bench_chart.py'), report.description(__doc__), tables,
+        ['Target: construction for n ≤ 6 within 1 s (φ, ψ and the feedback; the lazily '
+         'built derivatives are listed apart).'], machine))
 
 
 if __name__ == '__main__':

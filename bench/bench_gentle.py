@@ -1,4 +1,4 @@
-"""Benchmark of gentle plans (issue 3): effort and planning time, figures and random cases.
+"""Benchmark of gentle plans: effort and planning time, figures and random cases.
 
 Run: ``python bench/bench_gentle.py [--cases K] [--max-trailers N] [--repeat R]``.
 
@@ -15,14 +15,14 @@ Run: ``python bench/bench_gentle.py [--cases K] [--max-trailers N] [--repeat R]`
 
 Times are wall time and CPU time (``time.process_time``) of the process; on a shared,
 loaded machine the CPU time is the meaningful one. ``plan`` runs with a 30 s time
-limit so that results do not depend on the machine's load.
+limit so that results do not depend on the machine's load. The tables are printed and
+written with their report to ``bench/results/bench_gentle.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
 import warnings
@@ -36,6 +36,7 @@ from trailer_planner_ros.core import TrailerPlannerError, plan  # noqa: E402
 from trailer_planner_ros.core import planner as planner_module  # noqa: E402
 
 from bench_planner import FIGURES, random_case  # noqa: E402  (the same cases)
+import report  # noqa: E402  (bench/report.py)
 
 #: Wall and CPU seconds spent inside gentle_controls during the current plan() call.
 _GENTLE_TIME = [0.0, 0.0]
@@ -80,39 +81,34 @@ def _ms(values: list[float], q: float) -> str:
 
 
 def main() -> None:
-    """Print the figure table and the random-case table."""
+    """Print the figure table and the random-case table and write them with their report."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--cases', type=int, default=12, help='random cases per n')
     parser.add_argument('--max-trailers', type=int, default=4)
     parser.add_argument('--repeat', type=int, default=5, help='timed runs per figure')
+    parser.add_argument('--out', default=str(report.RESULTS / 'bench_gentle.json'))
     args = parser.parse_args()
     warnings.filterwarnings('ignore')
     planner_module.gentle_controls = _timed_gentle(planner_module.gentle_controls)
-    print(f'machine: {platform.machine()}, {os.cpu_count()} CPUs, load average '
-          f'{os.getloadavg()[0]:.1f}, python {platform.python_version()}, T = 1 s, L = 1 m')
-    print('Times: wall and CPU of plan(), CPU of gentle_controls (the CPU times do not '
-          'depend on the load of a shared machine).')
+    machine = report.machine()
+    print(f'machine: {machine}; T = 1 s, L = 1 m')
 
     # Figures: effort and time, gentle against minimal.
-    print('\n| case | minimal effort | gentle effort | gentle margin | wall median | '
-          'CPU median, p95 | gentle_controls CPU median |')
-    print('|---|---|---|---|---|---|---|')
+    figures = []
     for name, (start, goal) in FIGURES.items():
         minimal = timed_plan(start, goal, 'minimal')[0]
         gentle, times, cpu, gentle_cpu = timed_plan(start, goal, 'gentle', args.repeat)
         low = f'{minimal.effort:.1f}' if minimal is not None else 'fails'
         if gentle is None:
-            print(f'| {name} | {low} | fails | – | – | – | – |')
-            continue
-        print(f'| {name} | {low} | {gentle.effort:.1f} | {gentle.min_chart_margin:.3f} | '
-              f'{_ms(times, 50)} | {_ms(cpu, 50)}, {_ms(cpu, 95)} | '
-              f'{_ms(gentle_cpu, 50)} |', flush=True)
+            figures.append([name, low, 'fails', '–', '–', '–', '–'])
+        else:
+            figures.append([name, low, f'{gentle.effort:.1f}', f'{gentle.min_chart_margin:.3f}',
+                            _ms(times, 50), f'{_ms(cpu, 50)}, {_ms(cpu, 95)}',
+                            _ms(gentle_cpu, 50)])
+        print(' | '.join(figures[-1]), flush=True)
 
     # Random cases per n.
-    print(f'\n{args.cases} random cases per n')
-    print('\n| n | minimal plans | gentle plans | effort ratio gentle/minimal (median, max) | '
-          'gentle worse | wall median | CPU median, p95 | gentle_controls CPU median, p95 |')
-    print('|---|---|---|---|---|---|---|---|')
+    randoms = []
     for n in range(1, args.max_trailers + 1):
         rng = np.random.default_rng(1000 + n)
         ratios, times, cpu, gentle_cpu = [], [], [], []
@@ -131,9 +127,29 @@ def main() -> None:
                 ratios.append(gentle.effort / minimal.effort)
                 worse += gentle.effort > minimal.effort * (1.0 + 1e-9)
         ratio = (f'{np.median(ratios):.3g}, {np.max(ratios):.3g}' if ratios else '–')
-        print(f'| {n} | {planned["minimal"]}/{args.cases} | {planned["gentle"]}/{args.cases} | '
-              f'{ratio} | {worse} | {_ms(times, 50)} | {_ms(cpu, 50)}, {_ms(cpu, 95)} | '
-              f'{_ms(gentle_cpu, 50)}, {_ms(gentle_cpu, 95)} |', flush=True)
+        randoms.append([n, f'{planned["minimal"]}/{args.cases}',
+                        f'{planned["gentle"]}/{args.cases}', ratio, worse, _ms(times, 50),
+                        f'{_ms(cpu, 50)}, {_ms(cpu, 95)}',
+                        f'{_ms(gentle_cpu, 50)}, {_ms(gentle_cpu, 95)}'])
+        print(' | '.join(map(str, randoms[-1])), flush=True)
+    tables = [
+        report.table("The paper's figures (n = 2, T = 1 s): effort ∫(v1² + v2²) dt and "
+                     'planning time',
+                     ['case', 'minimal effort', 'gentle effort', 'gentle margin', 'wall median',
+                      'CPU median, p95', 'gentle_controls CPU median'], figures),
+        report.table(f'{args.cases} random cases per n (time limit 30 s)',
+                     ['n', 'minimal plans', 'gentle plans',
+                      'effort ratio gentle/minimal (median, max)', 'gentle worse',
+                      'wall median', 'CPU median, p95', 'gentle_controls CPU median, p95'],
+                     randoms)]
+    print(report.markdown(tables))
+    report.write_result(args.out, {}, report.make_report(
+        'Gentle plans: effort and planning time', report.command('bench/bench_gentle.py'),
+        report.description(__doc__), tables,
+        ['Times: wall and CPU of plan(), CPU of gentle_controls (the CPU times do not '
+         'depend on the load of a shared machine).',
+         "Targets: the figures' effort within 3 times an unconstrained optimiser's (95 and "
+         '92, so ≤ 285 and ≤ 276); planning time per figure ≤ 10 ms.'], machine))
 
 
 if __name__ == '__main__':

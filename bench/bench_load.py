@@ -1,4 +1,4 @@
-"""Load figures of issue 6, full size: 1 kHz configurations, sequential and concurrent plans.
+"""Reliability under load, full size: 1 kHz configurations, sequential and concurrent plans.
 
 In one process (planner, simulator and clients in one Context, as in
 ``test/test_reliability.py``, which runs the same measurements scaled for CI):
@@ -10,8 +10,8 @@ In one process (planner, simulator and clients in one Context, as in
 * ``--clients`` concurrent clients calling ``~/plan``: answered/total, latency
   median/p95.
 
-Prints a markdown table and writes it to ``bench/results/bench_load.md``. Run it
-under ``scripts/ros_env.sh``:
+Prints a markdown table and writes it with its report to
+``bench/results/bench_load.json``. Run it under ``scripts/ros_env.sh``:
 ``bash -c '. scripts/ros_env.sh && .venv/bin/python bench/bench_load.py'``.
 """
 
@@ -25,6 +25,7 @@ import time
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / 'test'))
+sys.path.insert(0, str(ROOT / 'bench'))
 
 from conftest import Harness, wait_until  # noqa: E402  (sets the ROS environment)
 import numpy as np  # noqa: E402
@@ -33,6 +34,8 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 import test_reliability as tr  # noqa: E402
+
+import report  # noqa: E402,I100  (bench/report.py)
 
 
 def bench_flood(seconds: float) -> list:
@@ -149,15 +152,19 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=30.0)
     parser.add_argument('--calls', type=int, default=1000)
     parser.add_argument('--clients', type=int, default=10)
-    parser.add_argument('--output', default=str(ROOT / 'bench' / 'results' / 'bench_load.md'))
+    parser.add_argument('--output', default=str(ROOT / 'bench' / 'results' / 'bench_load.json'))
     args = parser.parse_args()
+    machine = report.machine()
     rows = bench_flood(args.seconds) + bench_sequential(args.calls) + bench_concurrent(
         args.clients)
-    lines = ['| measurement | value |', '|---|---|'] + [f'| {a} | {b} |' for a, b in rows]
-    table = '\n'.join(lines) + '\n'
-    print(table)
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.output).write_text('# bench_load (issue 6)\n\n' + table)
+    tables = [report.table('Reliability under load (planner, simulator and clients in one '
+                           'process)', ['measurement', 'value'], rows)]
+    print(report.markdown(tables))
+    report.write_result(args.output, {}, report.make_report(
+        'Reliability: configuration flood, sequential and concurrent plans',
+        "bash -c '. scripts/ros_env.sh && .venv/bin/python "
+        + report.command('bench/bench_load.py')[len('python '):] + "'",
+        report.description(__doc__), tables, [], machine))
     return 0
 
 

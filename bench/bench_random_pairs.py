@@ -1,4 +1,4 @@
-"""The 500 seeded random start/goal pairs of issue 3, planned and executed in closed loop.
+"""The 500 seeded random start/goal pairs, planned and executed in closed loop.
 
 Run: ``python bench/bench_random_pairs.py [--pairs 500] [--jobs 2] [--mode gentle]
 [--time-limit 10] [--retry-limit 60] [--out bench/results/random_pairs]``.
@@ -19,8 +19,9 @@ a time limit of S seconds (and ``--retry-charts`` charts), reported in its own c
 By default only n ≤ 3 is retried, where the failures of the 10 s run are searches that
 ran out of time; ``--retry-trailers 5`` retries every n (slow: each failing pair uses
 the whole limit). ``--redo-misses`` plans and executes again the pairs of ``<out>.json``
-that missed the bound, in place. Writes ``<out>.md`` (table) and ``<out>.json`` (every
-pair; a retried pair keeps its first record and adds ``retry``).
+that missed the bound, in place. Writes ``<out>.json``: every pair under ``pairs`` (a
+retried pair keeps its first record and adds ``retry``), the run's ``header`` line and
+the table in its ``report``.
 """
 
 from __future__ import annotations
@@ -40,11 +41,12 @@ import single_thread  # noqa: E402,F401  (before numpy: one BLAS thread per proc
 import numpy as np  # noqa: E402
 
 from bench_planner import random_case  # noqa: E402
+import report  # noqa: E402  (bench/report.py)
 from trailer_planner_ros.core import TrailerPlannerError, execute, plan  # noqa: E402
 from trailer_planner_ros.core.planner import configuration_error  # noqa: E402
 
 MAX_TRAILERS = 5
-#: Largest accepted closed-loop final error (issue 3).
+#: Largest accepted closed-loop final error (m, rad).
 ERROR_BOUND = 1e-7
 
 #: Reference integration of the plans that miss ERROR_BOUND: tolerances and largest step (s).
@@ -192,15 +194,14 @@ def main() -> int:
     parser.add_argument('--retry-trailers', type=int, default=3,
                         help='retry only pairs with at most this many trailers')
     parser.add_argument('--rebuild', action='store_true',
-                        help='rewrite <out>.md from <out>.json (keeps its machine line)')
+                        help="rewrite <out>.json's table from its pairs (keeps its machine line)")
     parser.add_argument('--redo-misses', action='store_true',
                         help='plan and execute again the pairs of <out>.json whose final '
                              'error exceeds the bound (e.g. after a fix of the error '
                              'measure), replacing their records, then rebuild')
     args = parser.parse_args()
     if args.redo_misses:
-        with open(args.out + '.json', encoding='utf-8') as stream:
-            records = json.load(stream)
+        records, header = load(args.out + '.json')
         cases = pairs(len(records))
         again = [k for k, r in enumerate(records)
                  if r['planned'] and not r['final_error'] <= ERROR_BOUND]
@@ -213,19 +214,15 @@ def main() -> int:
                 record['retry'] = records[k]['retry']
             records[k] = record
         print(f'redone {len(again)} pairs: {again}', file=sys.stderr)
-        with open(args.out + '.json', 'w', encoding='utf-8') as stream:
-            json.dump(records, stream, indent=1)
+        save(args.out + '.json', records, table(records, args.mode, args.jobs, 0.0, header))
         args.rebuild = True
     if args.rebuild:
-        with open(args.out + '.json', encoding='utf-8') as stream:
-            records = json.load(stream)
-        with open(args.out + '.md', encoding='utf-8') as stream:
-            header = stream.readline().rstrip('\n')
+        records, header = load(args.out + '.json')
         text = table(records, args.mode, args.jobs, 0.0, header)
         print(text)
-        with open(args.out + '.md', 'w', encoding='utf-8') as stream:
-            stream.write(text)
+        save(args.out + '.json', records, text)
         return 0
+    machine = report.machine()
     cases = pairs(args.pairs)
     started = time.monotonic()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
@@ -249,11 +246,39 @@ def main() -> int:
                 records[k]['retry'] = retry
     text = table(records, args.mode, args.jobs, time.monotonic() - started)
     print(text)
-    with open(args.out + '.md', 'w', encoding='utf-8') as stream:
-        stream.write(text)
-    with open(args.out + '.json', 'w', encoding='utf-8') as stream:
-        json.dump(records, stream, indent=1)
+    save(args.out + '.json', records, text, machine)
     return 0
+
+
+def load(path: str) -> tuple[list, str]:
+    """Return the records and the header line of a result file (or of a bare record list)."""
+    with open(path, encoding='utf-8') as stream:
+        document = json.load(stream)
+    if isinstance(document, list):
+        return document, ''
+    return document['pairs'], document.get('header', '')
+
+
+def save(path: str, records: list, text: str, machine: str | None = None) -> None:
+    """Write the records, the table's header line and the table as the result's report.
+
+    Without ``machine`` (a table rebuilt from earlier records) the report keeps the
+    machine, command and date of the run that produced the records.
+    """
+    header, _, body = text.partition('\n')
+    tables, notes = report.tables_from_markdown(body)
+    tables[0]['caption'] = 'Per n: seeded pairs, planned and executed in closed loop'
+    command, date = report.command('bench/bench_random_pairs.py'), None
+    if machine is None:
+        try:
+            with open(path, encoding='utf-8') as stream:
+                previous = json.load(stream)['report']
+            machine, command, date = previous['machine'], previous['command'], previous['date']
+        except (OSError, KeyError, TypeError, ValueError):
+            machine = report.machine(load=False)
+    report.write_result(path, {'header': header, 'pairs': records}, report.make_report(
+        'Random pairs planned and executed in closed loop', command,
+        report.description(__doc__), tables, notes + [header], machine, date))
 
 
 if __name__ == '__main__':

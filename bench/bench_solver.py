@@ -6,7 +6,8 @@ Run from the repository root::
 
 For each pattern, goals are made reachable by construction (random minimal controls
 with |b0| ≥ 0.5 from a random start), so every call returns a plan; the median and
-95th percentile wall time per call are printed.
+95th percentile wall time per call of the minimal solve and the time of one exact end
+point with its Jacobian are printed and written to ``bench/results/bench_solver.json``.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from trailer_planner_ros.core.quadrature import (PolynomialControls, endpoint,  # noqa: E402
                                                  endpoint_map)
 from trailer_planner_ros.core.solver import minimal_structure, solve_minimal  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import report  # noqa: E402  (bench/report.py)
 
 CASES = [
     (False, False),                     # n = 2, linear
@@ -49,12 +53,13 @@ def goals(flags: tuple, count: int, seed: int = 0) -> list:
 
 
 def main() -> None:
-    """Print the timing table."""
+    """Print the timing table and write it with its report."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--calls', type=int, default=200)
+    parser.add_argument('--out', default=str(report.RESULTS / 'bench_solver.json'))
     args = parser.parse_args()
-    print(f'{"pattern":>8} {"method":>9} {"solve median":>13} {"p95":>9} {"endpoint+J":>11}'
-          f' {"solved":>7}')
+    machine = report.machine()
+    rows = []
     for flags in CASES:
         pairs = goals(flags, args.calls)
         solve_minimal(flags, *pairs[0])           # warm the caches
@@ -75,9 +80,19 @@ def main() -> None:
             emap.endpoint_jacobian(p, c1, c2, 1)
         jac_time = (time.perf_counter() - start) / 200
         name = ''.join('S' if s else 'R' for s in flags)
-        print(f'{name:>8} {minimal_structure(flags).method:>9} '
-              f'{np.median(times) * 1e3:10.3f} ms {np.percentile(times, 95) * 1e3:6.2f} ms '
-              f'{jac_time * 1e6:8.1f} us {solved:4d}/{len(pairs)}')
+        rows.append([name, len(flags), minimal_structure(flags).method,
+                     f'{np.median(times) * 1e3:.3f} ms',
+                     f'{np.percentile(times, 95) * 1e3:.2f} ms', f'{jac_time * 1e6:.1f} µs',
+                     f'{solved}/{len(pairs)}'])
+    tables = [report.table(
+        f'Minimal solve per joint pattern (R regular, S singular), {args.calls} reachable '
+        'goals each',
+        ['joints', 'n', 'method', 'solve median', 'solve p95', 'end point + Jacobian',
+         'solved'], rows)]
+    print(report.markdown(tables))
+    report.write_result(args.out, {}, report.make_report(
+        'Minimal-plan solver and exact quadrature', report.command('bench/bench_solver.py'),
+        report.description(__doc__), tables, [], machine))
 
 
 if __name__ == '__main__':

@@ -1,8 +1,8 @@
-"""Compare the exact planner with a CasADi + IPOPT multiple-shooting baseline (issue 5).
+"""Compare the exact planner with a CasADi + IPOPT multiple-shooting baseline.
 
 Run from the repository root::
 
-    python bench/compare.py [--quick] [--cases K] [--out bench/results/compare.md]
+    python bench/compare.py [--quick] [--cases K] [--out bench/results/compare.json]
 
 The same cases are given, in the same run, to our planner (``mode='gentle'`` and
 ``mode='minimal'``, T = 1 s, ``time_limit=10``) and to the baseline of
@@ -20,8 +20,8 @@ baseline's piecewise-constant controls open loop. Per case and method the bench 
 repeats, the final error, the effort, the singular crossings (sign changes of the cosine
 of each hitch angle along the re-simulated path) and the largest |hitch angle|; then per
 n the success rates, the median time ratios baseline/ours and the median effort ratio
-gentle/baseline, next to the issue's targets. Results: a markdown table (printed and
-written to ``--out``) and the raw rows as JSON next to it.
+gentle/baseline, next to the targets. Results: markdown tables (printed) and one JSON
+file (``--out``) with the raw rows, the per-n summary and the tables in its report.
 
 Run-time controls (to keep the default run near 25 minutes on a shared 2-core machine):
 
@@ -64,6 +64,8 @@ import numpy as np  # noqa: E402
 
 from trailer_planner_ros.core import (TrailerPlannerError, compile_charts, execute,  # noqa: E402
                                       plan)
+
+import report  # noqa: E402,I100  (bench/report.py)
 
 #: Success threshold on the re-simulated final error (m, rad).
 SUCCESS_TOLERANCE = 1e-6
@@ -703,21 +705,33 @@ def _from_json(value: Any) -> Any:
 
 
 def write_report(rows: list[dict[str, Any]], machine: dict[str, Any],
-                 settings: dict[str, Any], out: str) -> str:
-    """Print the table and write it to ``out`` and the raw rows next to it (.json)."""
-    table = build_table(rows, machine, settings)
-    print(table)
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    with open(out, 'w', encoding='utf-8') as handle:
-        handle.write(table)
+                 settings: dict[str, Any], out: str,
+                 previous: dict[str, Any] | None = None) -> str:
+    """Print the tables and write the raw rows, the summary and the report to ``out``.
+
+    ``previous`` is the report of the run whose rows are rendered again (``--rebuild``):
+    its command and date are kept, since they describe how and when the rows were made.
+    """
+    text = build_table(rows, machine, settings)
+    print(text)
     counts = sorted({row['n'] for row in rows})
     per_n = {str(n): summarise([r for r in rows if r['n'] == n and r['kind'] == 'random'])
              for n in counts}
-    raw = os.path.splitext(out)[0] + '.json'
-    with open(raw, 'w', encoding='utf-8') as handle:
-        json.dump(_jsonable({'machine': machine, 'settings': settings, 'targets': TARGETS,
-                             'summary': per_n, 'rows': rows}), handle, indent=1)
-    return table
+    # The title line and the machine line are the report's own fields.
+    body = '\n'.join(line for line in text.splitlines()[1:] if not line.startswith('Machine:'))
+    tables, notes = report.tables_from_markdown(body)
+    machine_line = (f'{machine.get("arch")}, {machine.get("cpu")}, {machine.get("cores")} '
+                    f'cores, Python {machine.get("python", "?")}, load average '
+                    f'{machine.get("load_at_start", "unknown")} at the start')
+    report.write_result(out, _jsonable({'machine': machine, 'settings': settings,
+                                        'targets': TARGETS, 'summary': per_n, 'rows': rows}),
+                        report.make_report(
+                            'Against a trajectory optimiser: CasADi + IPOPT multiple shooting',
+                            previous['command'] if previous else report.command(
+                                'bench/compare.py'),
+                            report.description(__doc__), tables, notes, machine_line,
+                            previous['date'] if previous else None))
+    return text
 
 
 # -- main ------------------------------------------------------------------------------------
@@ -736,7 +750,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--seed', type=int, default=2024)
     parser.add_argument('--trailers', type=int, nargs='+', default=list(TRAILER_COUNTS),
                         help='numbers of trailers to run (default 1 2 3 4)')
-    parser.add_argument('--out', default=os.path.join(_HERE, 'results', 'compare.md'))
+    parser.add_argument('--out', default=os.path.join(_HERE, 'results', 'compare.json'))
     parser.add_argument('--rebuild', metavar='JSON', default=None,
                         help='only re-render the report from the raw rows of an earlier run')
     args = parser.parse_args(argv)
@@ -744,7 +758,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with open(args.rebuild, encoding='utf-8') as handle:
             raw = json.load(handle)
         write_report([_from_json(row) for row in raw['rows']], raw['machine'],
-                     raw['settings'], args.out)
+                     raw['settings'], args.out, raw.get('report'))
         return 0
     count = args.cases if args.cases is not None else (3 if args.quick else 40)
     # Overflow warnings of failing numerical searches are reported as failures instead.
