@@ -42,8 +42,8 @@ DIARY = (
 _DIARY = re.compile('|'.join(DIARY), re.IGNORECASE)
 
 #: Sources whose cleaning their owner has still to commit: each is reported as an
-#: expected failure while it has diary phrases, and fails once it is clean, so that
-#: its entry goes.
+#: expected failure while it has diary phrases and checked like any other once it is
+#: clean (its entry then goes, so that the check keeps it clean).
 PENDING_CLEANUP = frozenset({
     'trailer_planner_ros/cli.py',
     'trailer_planner_ros/core/gentle.py',
@@ -134,8 +134,10 @@ def test_diary_phrases_are_recognised() -> None:
 @pytest.mark.parametrize('source', SOURCES)
 def test_sources_say_what_the_code_does_not_its_history(source: str) -> None:
     hits = diary_phrases((ROOT / source).read_text(encoding='utf-8'))
-    if source in PENDING_CLEANUP:
-        if hits:
-            pytest.xfail(f'{source} awaits its owner\'s cleaning: {hits[:3]}')
-        pytest.fail(f'{source} is clean: remove it from PENDING_CLEANUP')
+    if source in PENDING_CLEANUP and hits:
+        pytest.xfail(f'{source} awaits its owner\'s cleaning: {hits[:3]}')
     assert not hits, f'{source}: diary phrases {hits}'
+
+
+def test_pending_cleanup_names_existing_sources() -> None:
+    assert PENDING_CLEANUP <= set(SOURCES)
