@@ -26,3 +26,14 @@ def print_and_return(value: int, time_limit: float) -> int:
 def environment_value(name: str, time_limit: float) -> str | None:
     """Return the worker's environment variable ``name`` (None when unset)."""
     return os.environ.get(name)
+
+
+def swallow_for(seconds: float, time_limit: float) -> float:
+    """Sleep ``seconds`` in steps, swallowing every exception (an abort included)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            time.sleep(0.05)
+        except Exception:
+            pass
+    return seconds

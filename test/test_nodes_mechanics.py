@@ -80,7 +80,8 @@ def test_cancel_stops_at_once(harness, fake_planner):
     assert wait_until(lambda: sim.simulated_time > 1.0, 10)
     response = harness.trigger(f'{harness.namespace}/trailer_planner/cancel')
     assert response.success
-    assert json.loads(response.message) == {'state': 'idle', 'was_executing': True}
+    assert json.loads(response.message) == {'state': 'idle', 'was_executing': True,
+                                            'was_planning': False}
     assert node.state == 'idle'
     time.sleep(0.2)
     frozen = sim.configuration
@@ -284,33 +285,101 @@ def test_simulator_reset_and_disturbance(harness, fake_planner):
     assert np.array_equal(sim.configuration, np.zeros(5))
 
 
-def test_control_services_answer_while_a_plan_is_computed(harness, monkeypatch):
-    """Planning runs off the executor: ~/cancel and configurations go on meanwhile."""
+def slow_planner(monkeypatch):
+    """Replace the core planner by one that waits for ``release``; return the events."""
     release = threading.Event()
     entered = threading.Event()
+    made: list = []
 
     def slow_plan(start, goal, **kwargs):
         entered.set()
         assert release.wait(30), 'the test never released the planner'
-        return OpenLoopPlan(start, 1.0, wiggle(1.0, 0.2, 0.1), hitch_length=1.0)
+        plan = OpenLoopPlan(start, 1.0, wiggle(1.0, 0.2, 0.1), hitch_length=1.0)
+        made.append((plan, np.array(goal, dtype=float)))
+        return plan
 
     monkeypatch.setattr(planner_node, 'make_plan', slow_plan)
-    node, sim = start(harness)
+    return release, entered, made
+
+
+def call_plan(harness):
+    """Send a ~/plan request; return its future."""
     client = harness.client.create_client(Trigger, plan_name(harness),
                                           callback_group=harness.group)
     assert client.wait_for_service(timeout_sec=10)
-    pending = client.call_async(Trigger.Request())
+    return client.call_async(Trigger.Request())
+
+
+def test_cancel_while_planning_abandons_the_plan(harness, monkeypatch):
+    """~/cancel during planning: configurations go on, the plan is never executed."""
+    release, entered, made = slow_planner(monkeypatch)
+    commands = harness.record(TwistStamped, f'{harness.namespace}/cmd_vel', 1000)
+    node, sim = start(harness)
+    pending = call_plan(harness)
     assert entered.wait(10), 'the plan request did not reach the planner'
+    assert node.status_values()['phase'] == 'planning for ~/plan'
     received = node._latest.received_wall
     cancel = harness.trigger(f'{harness.namespace}/trailer_planner/cancel', timeout=5)
-    assert cancel.success and json.loads(cancel.message)['was_executing'] is False
+    assert cancel.success
+    assert json.loads(cancel.message) == {'state': 'idle', 'was_executing': False,
+                                          'was_planning': True, 'abandoned': '~/plan'}
+    assert wait_until(lambda: commands, 5), 'no zero command after the cancel'
     assert wait_until(lambda: node._latest.received_wall > received, 5), \
         'configurations stopped while planning'
     assert not pending.done()
     release.set()
     assert wait_until(pending.done, 10)
-    assert pending.result().success, pending.result().message
+    answer = pending.result()
+    assert not answer.success
+    assert json.loads(answer.message)['error'] == 'Cancelled', answer.message
+    assert len(made) == 1  # the plan was made, then refused
+    time.sleep(1.0)
+    assert node.state == 'idle' and node._execution is None
+    assert all(c.twist.linear.x == 0.0 and c.twist.angular.z == 0.0 for c in commands)
+    assert np.array_equal(sim.configuration, np.zeros(5))
+    assert json.loads(harness.trigger(
+        f'{harness.namespace}/trailer_planner/cancel').message)['was_planning'] is False
+
+
+def test_plan_while_planning_preempts_the_pending_plan(harness, monkeypatch):
+    release, entered, made = slow_planner(monkeypatch)
+    node, sim = start(harness)
+    first = call_plan(harness)
+    assert entered.wait(10)
+    second = call_plan(harness)
+    # The second request abandons the first at once, while its plan is still computed.
+    assert wait_until(lambda: node._generation >= 2, 5)
+    release.set()
+    assert wait_until(lambda: first.done() and second.done(), 20)
+    refused = json.loads(first.result().message)
+    assert not first.result().success and refused['error'] == 'Preempted', refused
+    assert second.result().success, second.result().message
+    summary = json.loads(second.result().message)
+    assert summary['abandoned'] == '~/plan' and summary['preempted'] is False
+    assert len(made) == 2
     assert wait_until(lambda: node.state == 'done', 30)
+    assert node._final_error is not None
+
+
+def test_goal_while_planning_preempts_the_pending_plan(harness, monkeypatch):
+    release, entered, made = slow_planner(monkeypatch)
+    node, sim = start(harness)
+    pending = call_plan(harness)
+    assert entered.wait(10)
+    pub = harness.client.create_publisher(JointState, f'{harness.namespace}/goal', 10)
+    goal = [0.5, 0.5, 0.1, 0.2, 0.3]
+    assert wait_until(lambda: pub.get_subscription_count() > 0, 5)
+    pub.publish(cv.joint_state_from_configuration(goal, 0))
+    assert wait_until(lambda: node._planning_for == 'goal topic', 5)
+    release.set()
+    assert wait_until(pending.done, 20)
+    refused = json.loads(pending.result().message)
+    assert not pending.result().success and refused['error'] == 'Preempted', refused
+    assert 'goal topic' in refused['reason']
+    assert wait_until(lambda: len(made) == 2, 10)
+    assert np.array_equal(made[-1][1], goal)  # the plan executed is the goal's
+    assert wait_until(lambda: node.state == 'done', 30)
+    assert node._execution is None and node.status_values()['last_error'] == ''
 
 
 @pytest.mark.parametrize('sim_time', [False, True])

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
@@ -18,6 +19,7 @@ from sensor_msgs.msg import JointState
 
 from conftest import wait_until
 from trailer_planner_ros import conversions as cv
+from trailer_planner_ros.planning_process import DELAY_VARIABLE
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -33,8 +35,8 @@ def command(executable: str, module: str) -> list:
     return [sys.executable, '-m', module]
 
 
-def environment() -> dict:
-    env = dict(os.environ)
+def environment(extra: Optional[dict] = None) -> dict:
+    env = dict(os.environ, **(extra or {}))
     env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), env.get('PYTHONPATH')]))
     env['PYTHONUNBUFFERED'] = '1'
     return env
@@ -47,10 +49,11 @@ class Processes:
         self.children: list = []
         self.tmp_path = tmp_path
 
-    def start(self, executable: str, module: str, *ros_args: str) -> subprocess.Popen:
+    def start(self, executable: str, module: str, *ros_args: str,
+              env: Optional[dict] = None) -> subprocess.Popen:
         log = open(self.tmp_path / f'{executable}_{len(self.children)}.log', 'w')
         child = subprocess.Popen(command(executable, module) + ['--ros-args', *ros_args],
-                                 env=environment(), stdout=log, stderr=subprocess.STDOUT,
+                                 env=environment(env), stdout=log, stderr=subprocess.STDOUT,
                                  cwd=self.tmp_path)
         self.children.append((child, log))
         return child
@@ -137,3 +140,58 @@ def test_refused_start_up_parameter_exits_with_its_reason(processes):
     planner.wait(60)
     assert planner.returncode == 2
     assert 'hitch_length' in processes.output(planner)
+
+
+def _values(status: list) -> dict:
+    """Return the key/value pairs of the latest planner status (empty before one)."""
+    return {kv.key: kv.value for kv in status[-1].status[0].values} if status else {}
+
+
+def test_cancel_while_planning_as_processes_nothing_moves(harness, processes):
+    """~/cancel while the planning worker is slowed down: no moving cmd_vel after it.
+
+    The planner runs with the test-only planning delay (its worker sleeps before every
+    call), so the plan is still being computed when ~/cancel arrives.
+    """
+    from std_srvs.srv import Trigger
+    ns = harness.namespace
+    status: list = harness.record(DiagnosticArray, f'{ns}/status', 50)
+    commands = harness.record(TwistStamped, f'{ns}/cmd_vel', 5000)
+    processes.start(
+        'trailer_simulator', 'trailer_planner_ros.simulator_node', '-r', f'__ns:={ns}',
+        '-p', 'initial_configuration:=[0.0, 0.0, 0.0, 0.0, 0.0]',
+        '-p', 'real_time_factor:=10.0', '-p', 'lockstep_period:=0.01')
+    planner = processes.start(
+        'trailer_planner', 'trailer_planner_ros.planner_node', '-r', f'__ns:={ns}',
+        '-p', 'use_sim_time:=true', '-p', f'goal:={json.dumps(GOAL)}',
+        '-p', 'stale_timeout:=3.0', env={DELAY_VARIABLE: '3.0'})
+    # The planner has a configuration once its status shows a finite error to the goal.
+    assert wait_until(lambda: _values(status).get('error_to_goal', 'nan') != 'nan', 60), \
+        processes.output(planner)
+    client = harness.client.create_client(Trigger, f'{ns}/trailer_planner/plan',
+                                          callback_group=harness.group)
+    assert client.wait_for_service(timeout_sec=30)
+    pending = client.call_async(Trigger.Request())
+    assert wait_until(lambda: _values(status).get('phase') == 'planning for ~/plan', 10)
+    time.sleep(0.5)
+    assert not pending.done(), pending.result()
+    cancel = harness.trigger(f'{ns}/trailer_planner/cancel', timeout=10)
+    after = len(commands)
+    assert cancel.success
+    answer = json.loads(cancel.message)
+    assert answer == {'state': 'idle', 'was_executing': False, 'was_planning': True,
+                      'abandoned': '~/plan'}, answer
+    assert wait_until(pending.done, 30), 'the abandoned ~/plan got no answer'
+    refused = json.loads(pending.result().message)
+    assert not pending.result().success and refused['error'] == 'Cancelled', refused
+    # Long enough for the delayed plan to have been made and executed (10 x real time).
+    time.sleep(6.0)
+    assert len(commands) > after or commands, 'no zero command after the cancel'
+    moving = [c for c in commands[after:] if c.twist.linear.x or c.twist.angular.z]
+    assert moving == [], f'{len(moving)} moving commands after the cancel answer'
+    assert _values(status).get('state') == 'idle'
+    # The node still plans and moves on the next request (so the count above could fail).
+    again = harness.trigger(f'{ns}/trailer_planner/plan', timeout=90)
+    assert again.success, again.message
+    assert wait_until(lambda: any(c.twist.linear.x for c in commands[after:]), 30)
+    assert processes.stop(planner) == 0, processes.output(planner)

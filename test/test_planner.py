@@ -1,4 +1,4 @@
-"""Tests of the exact planner (paper §4–5, issue 3): figures, chains, limits, errors."""
+"""Tests of the exact planner (paper §4–5): figures, chains, limits, errors."""
 
 import math
 import re

@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import math
 import os
+import threading
+import time
 
 import numpy as np
 import pytest
 
 from trailer_planner_ros import planning_process
 from trailer_planner_ros.core import ChartDomainError, UnreachableError, plan
-from trailer_planner_ros.planning_process import PlanningProcess, PlanningProcessError
+from trailer_planner_ros.planning_process import (PlanningAborted, PlanningProcess,
+                                                  PlanningProcessError)
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -98,3 +101,78 @@ def test_the_worker_runs_one_blas_thread_unless_the_caller_chose(monkeypatch):
                            time_limit=5.0) == '2'
     finally:
         process.close()
+
+
+def _run_in_thread(worker, *args, **kwargs):
+    """Start ``worker.run(*args, **kwargs)`` in a thread; return (thread, outcome list)."""
+    outcome: list = []
+
+    def call():
+        try:
+            outcome.append(('ok', worker.run(*args, **kwargs)))
+        except Exception as exc:
+            outcome.append(('error', exc))
+
+    thread = threading.Thread(target=call, daemon=True)
+    thread.start()
+    return thread, outcome
+
+
+def test_an_abandoned_call_raises_and_the_worker_stays(worker):
+    """abort() ends the running call in the same worker (its caches kept), not the next."""
+    import planning_helpers
+    assert worker.abort() is False  # nothing to abandon
+    assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
+    pid = worker._process.pid
+    thread, outcome = _run_in_thread(worker, planning_helpers.sleep_for, 60.0, time_limit=90.0)
+    assert wait_for(lambda: worker._busy, 10)
+    assert worker.abort() is True
+    thread.join(30)
+    assert not thread.is_alive()
+    kind, value = outcome[0]
+    assert kind == 'error' and isinstance(value, PlanningAborted), outcome
+    assert worker._process is not None and worker._process.pid == pid
+    assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
+
+
+def test_a_worker_that_ignores_the_abort_is_ended_and_restarted(worker, monkeypatch):
+    import planning_helpers
+    monkeypatch.setattr(planning_process, 'ABORT_TIMEOUT', 0.5)
+    assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
+    pid = worker._process.pid
+    thread, outcome = _run_in_thread(worker, planning_helpers.swallow_for, 60.0,
+                                     time_limit=90.0)
+    assert wait_for(lambda: worker._busy, 10)
+    assert worker.abort() is True
+    thread.join(30)
+    assert isinstance(outcome[0][1], PlanningAborted), outcome
+    assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
+    assert worker._process.pid != pid
+
+
+def test_the_test_delay_hook_holds_every_call_and_can_be_abandoned(monkeypatch):
+    import planning_helpers
+    monkeypatch.setenv('PYTHONPATH', HERE)
+    monkeypatch.setenv(planning_process.DELAY_VARIABLE, '60')
+    process = PlanningProcess()
+    try:
+        thread, outcome = _run_in_thread(process, planning_helpers.sleep_for, 0.0,
+                                         time_limit=90.0)
+        assert wait_for(lambda: process._busy, 10)
+        time.sleep(1.0)
+        assert not outcome, 'the call did not wait for the delay'
+        process.abort()
+        thread.join(30)
+        assert isinstance(outcome[0][1], PlanningAborted), outcome
+    finally:
+        process.close()
+
+
+def wait_for(predicate, timeout: float) -> bool:
+    """Poll ``predicate`` every 10 ms for at most ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True

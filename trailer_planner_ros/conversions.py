@@ -444,8 +444,12 @@ def _floats(values: Iterable[float]) -> list:
     return [float(v) for v in values]
 
 
-def plan_summary(plan: Any, preempted: bool = False) -> dict:
+def plan_summary(plan: Any, preempted: bool = False, abandoned: Optional[str] = None) -> dict:
     """Return the ``~/plan`` response document of a plan, validated against its schema.
+
+    ``preempted``: the plan replaced an executing maneuver; ``abandoned``: the origin
+    of the request being planned that this one abandoned (``'~/plan'``, ``'goal topic'``
+    or ``'replan'``), if any.
 
     Raises
     ------
@@ -470,6 +474,8 @@ def plan_summary(plan: Any, preempted: bool = False) -> dict:
         'planning_time_s': float(plan.planning_time),
         'preempted': bool(preempted),
     }
+    if abandoned is not None:
+        doc['abandoned'] = str(abandoned)
     gain = float(getattr(plan, 'closed_loop_gain', float('nan')))
     if math.isfinite(gain):
         doc['closed_loop_gain'] = gain
@@ -477,9 +483,10 @@ def plan_summary(plan: Any, preempted: bool = False) -> dict:
     return doc
 
 
-def plan_response_json(plan: Any, preempted: bool = False) -> str:
+def plan_response_json(plan: Any, preempted: bool = False,
+                       abandoned: Optional[str] = None) -> str:
     """Return :func:`plan_summary` as a JSON string."""
-    return json.dumps(plan_summary(plan, preempted), allow_nan=False)
+    return json.dumps(plan_summary(plan, preempted, abandoned), allow_nan=False)
 
 
 def error_json(error: str, reason: str, state: str) -> str:
@@ -489,9 +496,21 @@ def error_json(error: str, reason: str, state: str) -> str:
     return json.dumps(doc)
 
 
-def cancel_json(was_executing: bool) -> str:
-    """Return the ``~/cancel`` response document (validated)."""
-    doc = {'state': 'idle', 'was_executing': bool(was_executing)}
+def cancel_json(was_executing: bool, abandoned: Optional[str] = None) -> str:
+    """Return the ``~/cancel`` response document (validated).
+
+    Parameters
+    ----------
+    was_executing : bool
+        A maneuver was stopped.
+    abandoned : str, optional
+        Origin of the request whose plan was being computed and is abandoned
+        (``'~/plan'``, ``'goal topic'`` or ``'replan'``); ``None`` when none was.
+    """
+    doc: dict = {'state': 'idle', 'was_executing': bool(was_executing),
+                 'was_planning': abandoned is not None}
+    if abandoned is not None:
+        doc['abandoned'] = str(abandoned)
     schemas.validate(doc, 'cancel_response.schema.json')
     return json.dumps(doc)
 

@@ -24,6 +24,15 @@ the stopped configuration. When the latest configuration is older than
 ``stale_timeout`` (node time or wall time) the node commands zero velocity and reports
 ``failed``.
 
+Cancel and preemption while planning. Every request (``~/plan``, ``goal``, an automatic
+replan) carries a token, the request generation at its start. ``~/cancel``, a new
+``goal`` and a new ``~/plan`` start a new generation: the request being planned is
+abandoned (its worker call is interrupted, :meth:`PlanningProcess.abort`), zero
+velocity is commanded at once, and a plan made for an out-of-date token is never
+installed (the check and the install happen under one lock, so a plan that finishes
+while ~/cancel runs is refused). The abandoned ``~/plan`` answers ``Cancelled`` or
+``Preempted``; the ``~/cancel`` answer names the abandoned request.
+
 Threads. Every callback is short, so the node runs under a single-threaded executor
 (rclpy's multi-threaded executor costs milliseconds per callback in Python). Planning
 (``~/plan``, ``goal``, replanning) runs on the node's own planning thread, one job at a
@@ -33,7 +42,8 @@ running while a plan is computed. A plan's path, trajectory and markers (and for
 ~/plan its status and log line) go out from a third thread, so that a planning job
 never waits for them (for ~/plan, once the answer is on its way). Status and markers
 go out right after a command, so that building them never delays the next one. The
-three callback groups still make the node safe under a multi-threaded executor. Every
+callback groups still make the node safe under a multi-threaded executor (``~/plan``'s
+is reentrant, so that a new request can abandon one still awaiting its plan). Every
 callback catches its exceptions: bad input is logged with its reason and the node
 keeps working.
 """
@@ -52,7 +62,7 @@ from typing import Any, Optional
 
 import numpy as np
 import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -72,7 +82,7 @@ from visualization_msgs.msg import MarkerArray
 from . import conversions, params
 from .core import ChartDomainError, ConfigurationError, TrailerPlannerError
 from .integration import integrate_commands, rk4
-from .planning_process import PlanningProcess, PlanningProcessError
+from .planning_process import PlanningAborted, PlanningProcess, PlanningProcessError
 
 __all__ = ['TrailerPlannerNode', 'main', 'IDLE', 'EXECUTING', 'DONE', 'FAILED']
 
@@ -154,6 +164,10 @@ class _PlanRefused(Exception):
         self.kind = kind
 
 
+class _Abandoned(_PlanRefused):
+    """The request was cancelled or preempted while it was planned (not an error)."""
+
+
 class TrailerPlannerNode(Node):
     """Plans exact n-trailer maneuvers and executes them on cmd_vel in closed loop.
 
@@ -169,7 +183,9 @@ class TrailerPlannerNode(Node):
     def __init__(self, node_name: str = 'trailer_planner', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self._control = MutuallyExclusiveCallbackGroup()
-        self._planning = MutuallyExclusiveCallbackGroup()
+        # Reentrant: a ~/plan callback awaiting its plan must not hold back the next
+        # ~/plan request, which abandons it.
+        self._planning = ReentrantCallbackGroup()
         self._monitor = MutuallyExclusiveCallbackGroup()
         self._lock = threading.RLock()
         values = params.declare(self, params.PLANNER_PARAMETERS)
@@ -210,7 +226,12 @@ class TrailerPlannerNode(Node):
                                  qos_profile_sensor_data, callback_group=self._control)
         self.create_subscription(JointState, 'goal', self._on_goal, reliable,
                                  callback_group=self._monitor)
-        self._pending_goal: Optional[np.ndarray] = None
+        # Request generations (see the module docstring): the origin of the request
+        # being planned, and why each abandoned token was abandoned.
+        self._generation = 0
+        self._planning_for: Optional[str] = None
+        self._phase_before_planning = self._phase
+        self._abandoned: dict = {}
         self.create_service(Trigger, '~/plan', self._on_plan, callback_group=self._planning)
         self.create_service(Trigger, '~/cancel', self._on_cancel,
                             callback_group=self._control)
@@ -383,17 +404,22 @@ class TrailerPlannerNode(Node):
         self._publish_status()
 
     def _install(self, plan: Any, goal: np.ndarray, replans: int,
-                 corrections: int = 0, visuals_now: bool = True, note: str = '') -> None:
+                 corrections: int = 0, visuals_now: bool = True, note: str = '',
+                 token: Optional[int] = None) -> bool:
         """Start executing ``plan``; its status, ``note`` (logged) and messages follow.
 
         Those three are the messages thread's (each costs about a millisecond in this
-        process: measured on ~/plan round trips, the log line 1.2 ms and the status
-        1.6 ms with the zero command, on the answer's path). With ``visuals_now`` False
-        (~/plan) they wait until the service callback has its answer.
+        process on the answer's path). With ``visuals_now`` False (~/plan) they wait
+        until the service callback has its answer. A plan made for ``token`` is
+        installed only while ``token`` is the current request generation; returns
+        whether it was installed. A successful plan clears ``last_error``.
         """
         ex = _Execution(plan=plan, goal=np.array(goal, dtype=float), replans=replans,
                         corrections=corrections, ident=next(self._ids))
         with self._lock:
+            if token is not None and token != self._generation:
+                return False  # cancelled or preempted while it was planned
+            self._last_error = ''
             old = self._execution
             self._execution = ex
             # The vehicle stands still here; this zero command, stamped on the timer
@@ -413,6 +439,7 @@ class TrailerPlannerNode(Node):
                 self._notes.append(note)
         if visuals_now:
             self._request_visuals()
+        return True
 
     def _request_visuals(self) -> None:
         """Let the messages thread build the latest plan's messages."""
@@ -692,21 +719,27 @@ class TrailerPlannerNode(Node):
             self.get_logger().error(f'configuration callback failed: {exc!r}')
 
     def _on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        """Serve ``~/cancel``: stop the maneuver and abandon the request being planned."""
         try:
             with self._lock:
                 ex = self._execution
                 was = ex is not None and self._state == EXECUTING
+                abandoned = self._abandon_planning(
+                    'Cancelled', '~/cancel was called while it was planned')
                 self._execution = None
                 self._state = IDLE
-                self._phase = 'cancelled' if was else 'waiting for a goal'
+                self._phase = 'cancelled' if was or abandoned else 'waiting for a goal'
+                self._phase_before_planning = self._phase
                 self._zero_ticks = ZERO_TICKS
                 if ex is not None:
                     ex.hold_event.set()
                 self._publish_command(0.0, 0.0, self._now_ns())
-            if was:
-                self.get_logger().info('maneuver cancelled: zero velocity')
+            if was or abandoned:
+                self.get_logger().info(
+                    'cancelled: zero velocity' + (' (maneuver stopped)' if was else '')
+                    + (f' (abandoned the plan for {abandoned})' if abandoned else ''))
             response.success = True
-            response.message = conversions.cancel_json(was)
+            response.message = conversions.cancel_json(was, abandoned)
             self._publish_status()
         except Exception as exc:
             self.get_logger().error(f'cancel failed: {exc!r}')
@@ -718,8 +751,9 @@ class TrailerPlannerNode(Node):
     async def _on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         """Serve ``~/plan``: the plan is computed on the planning thread, awaited here."""
         try:
+            token, abandoned = self._begin_request('~/plan')
             done = Future()
-            self._submit(lambda: self._plan_request(response), done)
+            self._submit(lambda: self._plan_request(response, token, abandoned), done)
             answer = await done
             self._request_visuals()  # the plan's messages, after the answer
             return answer
@@ -729,16 +763,21 @@ class TrailerPlannerNode(Node):
             response.message = self._refusal('InternalError', repr(exc))
             return response
 
-    def _plan_request(self, response: Trigger.Response) -> Trigger.Response:
+    def _plan_request(self, response: Trigger.Response, token: int,
+                      abandoned: Optional[str]) -> Trigger.Response:
         """Fill the ``~/plan`` response (runs on the planning thread)."""
         try:
             goal = self._values.get('goal')
             if goal is None:
                 raise _PlanRefused('NoGoal', 'the goal parameter is not set: set it '
                                    '(x, y, theta_0..theta_n) or publish on goal')
-            response.message = self._plan_and_execute(np.array(goal, dtype=float),
-                                                      '~/plan', answer_first=True)
+            response.message = self._plan_and_execute(
+                np.array(goal, dtype=float), '~/plan', token, abandoned, answer_first=True)
             response.success = True
+        except _Abandoned as exc:
+            self.get_logger().info(str(exc))
+            response.success = False
+            response.message = conversions.error_json(exc.kind, str(exc), self.state)
         except _PlanRefused as exc:
             response.success = False
             response.message = self._refusal(exc.kind, str(exc))
@@ -746,7 +785,63 @@ class TrailerPlannerNode(Node):
             self.get_logger().error(f'~/plan failed: {exc!r}')
             response.success = False
             response.message = self._refusal('InternalError', repr(exc))
+        finally:
+            self._end_request(token)
         return response
+
+    # ------------------------------------------------------------ request tokens
+    def _begin_request(self, origin: str) -> tuple:
+        """Start a new request generation for ``origin``; return ``(token, abandoned)``.
+
+        ``abandoned`` is the origin of the request this one abandoned (``None``: none).
+        """
+        with self._lock:
+            abandoned = self._abandon_planning(
+                'Preempted', f'a new request from {origin} arrived while it was planned')
+            self._planning_for = origin
+            if self._state != EXECUTING:
+                self._phase_before_planning = self._phase
+                self._phase = f'planning for {origin}'
+            return self._generation, abandoned
+
+    def _abandon_planning(self, kind: str, reason: str) -> Optional[str]:
+        """Abandon the request being planned, if any; return its origin (lock held).
+
+        A new generation starts in any case. The abandoned request's worker call is
+        interrupted and, unless a maneuver is holding still already, zero velocity is
+        commanded at once.
+        """
+        with self._lock:
+            self._generation += 1
+            origin, self._planning_for = self._planning_for, None
+            if origin is None:
+                return None
+            self._abandoned[self._generation - 1] = (kind, reason)
+            if len(self._abandoned) > 64:
+                self._abandoned.pop(next(iter(self._abandoned)))
+            if self._state != EXECUTING:
+                self._zero_ticks = ZERO_TICKS
+                self._publish_command(0.0, 0.0, self._now_ns())
+        if self._workers is not None:
+            self._workers.abort()
+        return origin
+
+    def _check_current(self, token: int, origin: str) -> None:
+        """Raise :class:`_Abandoned` when ``token`` is no longer the current generation."""
+        with self._lock:
+            if token == self._generation:
+                return
+            kind, reason = self._abandoned.pop(token, ('Preempted',
+                                                       'a newer request replaced it'))
+        raise _Abandoned(kind, f'the plan for {origin} was abandoned: {reason}')
+
+    def _end_request(self, token: int) -> None:
+        """Mark the request of ``token`` as planned no longer (done, refused or failed)."""
+        with self._lock:
+            if token == self._generation:
+                self._planning_for = None
+                if self._phase.startswith('planning for'):
+                    self._phase = self._phase_before_planning
 
     # ----------------------------------------------------------- planning thread
     def _submit(self, job: Any, done: Optional[Future] = None) -> None:
@@ -812,21 +907,24 @@ class TrailerPlannerNode(Node):
             if not result[0].successful:
                 self._reject(f'goal rejected: {result[0].reason}')
                 return
-            # Goals faster than planning coalesce: only the latest one is planned for.
-            self._pending_goal = goal
-            self._submit(self._plan_pending_goal)
+            # Goals faster than planning coalesce: each one abandons the one before,
+            # whose queued job then ends at once; only the latest one is planned for.
+            token, abandoned = self._begin_request('goal topic')
+            self._submit(lambda: self._plan_goal(goal, token, abandoned))
         except Exception as exc:
             self.get_logger().error(f'goal callback failed: {exc!r}')
 
-    def _plan_pending_goal(self) -> None:
+    def _plan_goal(self, goal: np.ndarray, token: int, abandoned: Optional[str]) -> None:
         try:
-            goal, self._pending_goal = self._pending_goal, None
-            if goal is not None:
-                self._plan_and_execute(goal, 'goal topic')
+            self._plan_and_execute(goal, 'goal topic', token, abandoned)
+        except _Abandoned as exc:
+            self.get_logger().debug(str(exc))
         except _PlanRefused as exc:
             self._reject(f'plan for the new goal refused: {exc}')
         except Exception as exc:
             self.get_logger().error(f'planning for a new goal failed: {exc!r}')
+        finally:
+            self._end_request(token)
 
     def _stop_for_replan(self, reason: str) -> Optional[np.ndarray]:
         """Stop a running maneuver and return where the vehicle stopped (None: idle)."""
@@ -848,15 +946,25 @@ class TrailerPlannerNode(Node):
                                    + (self._last_error or self._state))
             return np.array(ex.freeze)
 
-    def _plan_and_execute(self, goal: np.ndarray, origin: str,
-                          answer_first: bool = False) -> str:
+    def _plan_and_execute(self, goal: np.ndarray, origin: str, token: Optional[int] = None,
+                          abandoned: Optional[str] = None, answer_first: bool = False) -> str:
         """Plan from the current configuration to ``goal`` and start executing.
 
-        Returns the ``~/plan`` response JSON; raises :class:`_PlanRefused`. With
-        ``answer_first`` the plan's status, log line and messages wait for the caller's
-        :meth:`_request_visuals`.
+        Returns the ``~/plan`` response JSON; raises :class:`_PlanRefused`
+        (:class:`_Abandoned` when ``token`` goes out of date meanwhile). ``abandoned``:
+        the request this one abandoned, for the answer. With ``answer_first`` the plan's
+        status, log line and messages wait for the caller's :meth:`_request_visuals`.
+        ``token`` ``None``: the current generation.
         """
-        start = self._stop_for_replan(f'new request from {origin}')
+        if token is None:
+            with self._lock:
+                token = self._generation
+        self._check_current(token, origin)
+        try:
+            start = self._stop_for_replan(f'new request from {origin}')
+        except _PlanRefused:
+            self._check_current(token, origin)
+            raise
         preempted = start is not None
         if start is None:
             with self._lock:
@@ -866,28 +974,40 @@ class TrailerPlannerNode(Node):
                 raise _PlanRefused('NoConfiguration' if meas is None else 'StaleConfiguration',
                                    stale or 'no configuration')
             start = np.array(meas.zeta)
+        self._check_current(token, origin)
         try:
             plan = self._plan(start, goal)
-            message = conversions.plan_response_json(plan, preempted)
+            message = conversions.plan_response_json(plan, preempted, abandoned)
         except (ValueError, PlanningProcessError) as exc:  # TrailerPlannerError too
+            self._check_current(token, origin)
             if preempted:
                 self._fail(f'replanning for {origin} failed: {exc}')
             named = isinstance(exc, (TrailerPlannerError, PlanningProcessError))
             kind = type(exc).__name__ if named else 'InvalidPlan'
             raise _PlanRefused(kind, str(exc)) from None
-        self._install(plan, goal, 0, visuals_now=not answer_first, note=(
-            f'executing a {plan.duration:.3f} s plan ({_count(len(plan.segments), "segment")}, '
-            f'{_count(len(plan.singular_crossings), "singular crossing")}) from {origin}'
-            + (' (preempted the running maneuver)' if preempted else '')))
+        if not self._install(plan, goal, 0, visuals_now=not answer_first, token=token, note=(
+                f'executing a {plan.duration:.3f} s plan '
+                f'({_count(len(plan.segments), "segment")}, '
+                f'{_count(len(plan.singular_crossings), "singular crossing")}) from {origin}'
+                + (' (preempted the running maneuver)' if preempted else ''))):
+            self._check_current(token, origin)
         return message
 
     def _replan(self) -> None:
+        """Replan the running maneuver from where it stopped (planning thread).
+
+        A user request being planned takes over instead (it stops the maneuver itself).
+        """
+        token: Optional[int] = None
         try:
             with self._lock:
                 ex = self._execution
-                if ex is None or not ex.replan_wanted or ex.freeze is None:
+                if ex is None or not ex.replan_wanted or ex.freeze is None \
+                        or self._planning_for is not None:
                     return
                 ex.replan_wanted = False
+                self._planning_for = 'replan'
+                token = self._generation
                 start, goal, replans = np.array(ex.freeze), ex.goal, ex.replans + 1
                 corrections = ex.corrections
                 reason = ex.hold_reason
@@ -900,18 +1020,24 @@ class TrailerPlannerNode(Node):
             try:
                 plan = self._plan(start, goal, replan=True)
             except (TrailerPlannerError, ValueError, PlanningProcessError) as exc:
-                self._fail(f'replanning failed ({reason}): {exc}')
+                with self._lock:
+                    current = token == self._generation and self._execution is ex
+                if current and not isinstance(exc, PlanningAborted):
+                    self._fail(f'replanning failed ({reason}): {exc}')
                 return
             with self._lock:
                 if self._execution is not ex:
                     return  # cancelled or preempted meanwhile
-            self._install(plan, goal, replans, corrections)
+            self._install(plan, goal, replans, corrections, token=token)
         except Exception as exc:
             self.get_logger().error(f'replanning failed: {exc!r}')
             try:
                 self._fail(f'internal error while replanning: {exc!r}')
             except Exception:
                 pass
+        finally:
+            if token is not None:
+                self._end_request(token)
 
     # ---------------------------------------------------------------- monitoring
     def _on_watchdog(self) -> None:

@@ -10,6 +10,17 @@ caller's main module (so scripts without a ``__main__`` guard are safe), and ser
 length-prefixed pickled calls on its stdin/stdout. A call that does not come back
 within its time limit plus :data:`GRACE` seconds, or a worker that dies, ends the
 worker; the next call starts a new one. Nothing here imports rclpy.
+
+A call in progress can be abandoned from another thread (:meth:`PlanningProcess.abort`):
+the worker gets SIGUSR1, whose handler raises :class:`PlanningAborted` inside the
+running call (the core caches with ``functools``, which store nothing for a call that
+raises, so the worker keeps its compiled chart formulas and stays usable). A worker that
+does not answer within :data:`ABORT_TIMEOUT` s of the signal is ended.
+
+Test hook: the environment variable :data:`DELAY_VARIABLE` (seconds, read by the worker
+at start-up) makes the worker sleep that long before every call, so that tests of
+cancel and preemption have a plan that is still being computed. It is meant for tests
+only; nothing in the package sets it.
 """
 
 from __future__ import annotations
@@ -24,11 +35,12 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, BinaryIO, Optional
+from typing import Any, BinaryIO, Callable, Optional
 
 from .core.clock import COMPILE_ALLOWANCE
 
-__all__ = ['PlanningProcess', 'PlanningProcessError', 'GRACE', 'WORKER_ENVIRONMENT']
+__all__ = ['PlanningProcess', 'PlanningProcessError', 'PlanningAborted', 'GRACE',
+           'WORKER_ENVIRONMENT', 'ABORT_TIMEOUT', 'DELAY_VARIABLE']
 
 #: Seconds a call may overrun its time limit before the worker is ended: the plan's
 #: summary after the search (seconds for a route plan of tens of segments), and the
@@ -44,11 +56,21 @@ START_TIMEOUT = 60.0
 #: the CPU time) and would take the core the node's command timer runs on.
 WORKER_ENVIRONMENT = {'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1',
                       'MKL_NUM_THREADS': '1'}
+#: Seconds the worker gets to answer an abandoned call before it is ended.
+ABORT_TIMEOUT = 2.0
+#: Test-only environment variable: seconds the worker sleeps before every call.
+DELAY_VARIABLE = 'TRAILER_PLANNER_TEST_PLANNING_DELAY'
+#: Longest wait (s) of one ``select`` on the reply pipe: an abort shortens the deadline.
+_POLL = 0.05
 _HEADER = struct.Struct('!Q')
 
 
 class PlanningProcessError(RuntimeError):
     """The worker process died or did not answer in time (not a planning error)."""
+
+
+class PlanningAborted(PlanningProcessError):
+    """The call was abandoned by :meth:`PlanningProcess.abort` (not a planning error)."""
 
 
 def _write(stream: BinaryIO, value: Any) -> None:
@@ -57,15 +79,16 @@ def _write(stream: BinaryIO, value: Any) -> None:
     stream.flush()
 
 
-def _read_exact(fd: int, size: int, deadline: float) -> bytes:
+def _read_exact(fd: int, size: int, deadline: Callable[[], float]) -> bytes:
+    """Read ``size`` bytes; ``deadline()`` (monotonic s) is asked again while waiting."""
     chunks = []
     while size > 0:
-        left = deadline - time.monotonic()
+        left = deadline() - time.monotonic()
         if left <= 0.0:
             raise TimeoutError
-        ready, _, _ = select.select([fd], [], [], left)
+        ready, _, _ = select.select([fd], [], [], min(left, _POLL))
         if not ready:
-            raise TimeoutError
+            continue
         chunk = os.read(fd, min(size, 1 << 20))
         if not chunk:
             raise EOFError
@@ -74,7 +97,7 @@ def _read_exact(fd: int, size: int, deadline: float) -> bytes:
     return b''.join(chunks)
 
 
-def _read(fd: int, deadline: float) -> Any:
+def _read(fd: int, deadline: Callable[[], float]) -> Any:
     (size,) = _HEADER.unpack(_read_exact(fd, _HEADER.size, deadline))
     return pickle.loads(_read_exact(fd, size, deadline))
 
@@ -82,15 +105,37 @@ def _read(fd: int, deadline: float) -> Any:
 class PlanningProcess:
     """One worker process for blocking calls, restarted when it dies or hangs.
 
-    Calls come from one thread at a time (a lock makes concurrent calls queue).
+    Calls come from one thread at a time (a lock makes concurrent calls queue);
+    :meth:`abort` and :meth:`close` may come from any thread.
     """
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
+        self._state = threading.Lock()  # guards _busy, _abort_deadline, _process swaps
         self._process: Optional[subprocess.Popen] = None
         self._closed = False
         self._calls = 0
+        self._busy = False
+        self._abort_deadline: Optional[float] = None
         self._start()
+
+    def abort(self) -> bool:
+        """Abandon the call in progress, if any; return whether there was one.
+
+        Does not wait: the call raises :class:`PlanningAborted` in its own thread as
+        soon as the worker answers (within :data:`ABORT_TIMEOUT` s, else the worker is
+        ended and restarted by the next call).
+        """
+        with self._state:
+            process = self._process
+            if not self._busy or process is None or self._abort_deadline is not None:
+                return self._busy
+            self._abort_deadline = time.monotonic() + ABORT_TIMEOUT
+        try:
+            process.send_signal(signal.SIGUSR1)
+        except Exception:
+            pass  # it has just ended: the call fails and is reported as abandoned
+        return True
 
     def _start(self) -> None:
         package_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -139,15 +184,24 @@ class PlanningProcess:
             assert process is not None and process.stdin is not None
             assert process.stdout is not None
             limit = float(time_limit) + GRACE
+            # (the first call also waits for the worker to start)
+            end = time.monotonic() + limit + START_TIMEOUT * (self._calls == 0)
+
+            def deadline() -> float:
+                aborted = self._abort_deadline
+                return end if aborted is None else min(end, aborted)
+
+            with self._state:
+                self._busy, self._abort_deadline = True, None
             try:
                 _write(process.stdin, (function.__module__, function.__qualname__, args,
                                        dict(kwargs, time_limit=time_limit)))
-                # (the first call also waits for the worker to start)
-                status, value = _read(process.stdout.fileno(),
-                                      time.monotonic() + limit + START_TIMEOUT * (
-                                          self._calls == 0))
+                status, value = _read(process.stdout.fileno(), deadline)
             except TimeoutError:
                 self._end()
+                if self._abort_deadline is not None:
+                    raise PlanningAborted('the planning call was abandoned (the worker '
+                                          'was ended; it will be restarted)') from None
                 raise PlanningProcessError(
                     f'the planning process gave no answer within {time_limit:g} s + '
                     f'{GRACE:g} s; it was restarted') from None
@@ -156,13 +210,21 @@ class PlanningProcess:
                 self._end()
                 if self._closed:
                     raise PlanningProcessError('the planning process was shut down') from None
+                if self._abort_deadline is not None:
+                    raise PlanningAborted('the planning call was abandoned') from None
                 raise PlanningProcessError(
                     f'the planning process died (exit code {code}, {exc!r}); it will be '
                     'restarted') from None
             finally:
                 self._calls += 1
+                with self._state:
+                    aborted = self._abort_deadline is not None
+                    self._busy, self._abort_deadline = False, None
         if status == 'ok':
             return value
+        if isinstance(value, PlanningAborted) and not aborted:
+            # A signal meant for the previous call, delivered late: run this one again.
+            return self.run(function, *args, time_limit=time_limit, **kwargs)
         raise value
 
     def close(self) -> None:
@@ -171,9 +233,26 @@ class PlanningProcess:
         self._end()
 
 
+class _Calling:
+    """Whether the worker is inside a call (only then does SIGUSR1 abandon it)."""
+
+    active = False
+
+
+def _on_abort(signum: int, frame: Any) -> None:
+    if _Calling.active:
+        _Calling.active = False
+        # The class of the importable module (this one runs as __main__), so that the
+        # node can unpickle it.
+        module = importlib.import_module('trailer_planner_ros.planning_process')
+        raise module.PlanningAborted('the planning call was abandoned')
+
+
 def _serve() -> int:
     """Worker loop: read calls from stdin, write ('ok', result) or ('error', exc)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the node ends this process itself
+    signal.signal(signal.SIGUSR1, _on_abort)
+    delay = float(os.environ.get(DELAY_VARIABLE, '0') or 0.0)
     import trailer_planner_ros.core  # noqa: F401  (import numpy, scipy and the core now)
     requests = sys.stdin.buffer
     replies = sys.stdout.buffer
@@ -185,11 +264,18 @@ def _serve() -> int:
         (size,) = _HEADER.unpack(header)
         module, name, args, kwargs = pickle.loads(requests.read(size))
         try:
-            function = importlib.import_module(module)
-            for part in name.split('.'):
-                function = getattr(function, part)
-            reply: tuple = ('ok', function(*args, **kwargs))
-        except Exception as exc:
+            try:
+                _Calling.active = True
+                if delay > 0.0:
+                    time.sleep(delay)
+                function = importlib.import_module(module)
+                for part in name.split('.'):
+                    function = getattr(function, part)
+                result = function(*args, **kwargs)
+            finally:
+                _Calling.active = False
+            reply: tuple = ('ok', result)
+        except Exception as exc:  # PlanningAborted too
             reply = ('error', exc)
         try:
             _write(replies, reply)
