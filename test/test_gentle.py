@@ -1,4 +1,4 @@
-"""Tests of gentle plans (issue 3): exactness, effort, fallbacks and bounded loops."""
+"""Tests of gentle plans: exactness, effort, fallbacks and bounded loops."""
 
 import math
 import time
@@ -17,7 +17,7 @@ from trailer_planner_ros.core.solver import residual_scale, solve_minimal
 FIGURE_1 = ([0.0, 0.0, 0.0, 0.0, math.pi / 4], [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4])
 FIGURE_2 = ([0.0, 0.0, 0.0, -math.pi / 4, 0.0], [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4])
 
-#: Effort targets of issue 3 at T = 1 (unit effort: L = 1, T = 1).
+#: Effort targets at T = 1: three times an unconstrained optimiser's (unit effort: L = 1, T = 1).
 TARGETS = {'figure1': (FIGURE_1, 285.0), 'figure2': (FIGURE_2, 276.0)}
 
 

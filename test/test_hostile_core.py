@@ -1,4 +1,4 @@
-"""Hostile input for the ROS-free core (issue 6): every entry point, seeded property tests.
+"""Hostile input for the ROS-free core: every entry point, seeded property tests.
 
 Every call below gets arbitrary floats (NaN, ±inf, 1e308, denormals), wrong shapes and
 types (0-d, 2-d, empty, strings, None, ragged lists), absurd trailer counts, bad

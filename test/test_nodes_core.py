@@ -1,8 +1,8 @@
-"""Planner + simulator with the real planning core (issue 4's required behaviour).
+"""Planner + simulator with the real planning core: the required behaviour.
 
 Every maneuver runs on the simulator's clock in lock-step with the planner's command
 rate, so the results do not depend on the machine's load; the limits are those of
-the issue: L = 1 m, max_speed 1 m/s, max_yaw_rate 1 rad/s, cmd_vel at 100 Hz.
+the paper's figures on ROS: L = 1 m, max_speed 1 m/s, max_yaw_rate 1 rad/s, cmd_vel at 100 Hz.
 """
 
 from __future__ import annotations

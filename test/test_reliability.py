@@ -1,6 +1,6 @@
-"""Reliability of the planner node (issue 6): hostile input, load and hygiene.
+"""Reliability of the planner node: hostile input, load and hygiene.
 
-The faults of issue 6 (killed peers, cancel, ``~/plan`` while executing, goals at
+The faults of a deployment (killed peers, cancel, ``~/plan`` while executing, goals at
 10 Hz) are covered in ``test_nodes_core.py`` and ``test_nodes_process.py``; this file
 adds a stream of fuzzed messages, property-based tests of the message conversions,
 load scaled for CI (the full-size figures come from ``bench/bench_load.py``) and a
