@@ -1,8 +1,7 @@
 """Packaging of trailer_planner_ros (ament_python; also installable with pip).
 
-The version lives in one place, package.xml; this file and the test suite read it
-from there (test/test_packaging.py checks that ``trailer_planner_ros.__version__``
-agrees).
+The version lives in package.xml, which this file reads;
+``trailer_planner_ros.__version__`` repeats it.
 """
 
 from glob import glob

@@ -1,12 +1,9 @@
 """One BLAS thread per benchmark process (import before numpy).
 
 numpy's OpenBLAS starts one thread per core for matrix products. The planner's matrices
-are small: the threads make no plan faster (five-trailer route plans: the same wall
-time, 1.5 times the CPU time) but take the other core, so that two benchmark
-processes on two cores, or a planner beside a baseline, slow each other down (of the
-19 five-trailer pairs that a two-process run of bench_random_pairs did not plan within
-its 10 s limit, nine planned with one thread, the code unchanged). Variables already
-set are kept. The planning worker gets the same variables
+are small: the threads make no plan faster but take the other core, so that two
+benchmark processes on two cores, or a planner beside a baseline, slow each other down
+(docs/tuning.md). Variables already set are kept. The planning worker gets the same variables
 (``trailer_planner_ros.planning_process.WORKER_ENVIRONMENT``; importing it here would
 import numpy first).
 """
