@@ -3,11 +3,10 @@
 A plan's path and trajectory have up to :data:`.conversions.MAX_SAMPLES` poses or
 points. Building them as rclpy message objects costs about 13 µs of interpreter time a
 pose (26 ms for a 2000-pose path, about as much again for the trajectory), and in the
-planner node that time is taken from the executor's thread (one interpreter lock):
-measured on ``~/plan`` round trips, building them after each answer added about 4 ms to
-the next one. Here the same messages are written directly as the bytes a publisher
-sends (``Publisher.publish`` accepts serialized bytes), a few numpy operations for all
-the poses at once.
+planner node that time is taken from the executor's thread (one interpreter lock),
+where it delays the next ``~/plan`` answer by milliseconds. Here the same messages are
+written directly as the bytes a publisher sends (``Publisher.publish`` accepts
+serialized bytes), a few numpy operations for all the poses at once.
 
 Format: the encapsulation header ``00 01 00 00`` (plain CDR, little endian, as the
 ROS 2 middlewares use for these types), then the fields in declaration order, each
