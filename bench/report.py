@@ -90,7 +90,7 @@ def description(docstring: str | None) -> str:
     """
     lines = (docstring or '').strip().splitlines()[1:]
     text = ' '.join(line.strip() for line in lines if line.strip())
-    text = re.sub(r':\w+:`\.?([^`]+)`', r'`\1`', text.replace('``', '`'))
+    text = re.sub(r':\w+:`\.?([^`]+)`', r'`\1`', text.replace('``', '`').replace('::', ':'))
     return re.sub(r'(^|\s)\* ', r'\1', text)
 
 
