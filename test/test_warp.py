@@ -63,10 +63,11 @@ def test_warp_from_weight_paces_inversely_to_the_weight():
     ([0.0, 1.0], [0.0, 1.0, 2.0], [1.0, 1.0], 'at least two knots'),
     ([0.0, 0.6, 0.5, 1.0], [0.0, 0.2, 0.4, 1.0], [1.0] * 4, 'tau must increase strictly'),
     ([0.1, 1.0], [0.0, 1.0], [1.0, 1.0], 'tau must increase strictly from 0 to 1'),
-    ([0.0, 1.0], [0.0, 1.0], [3.0, 3.0], 'less than three times the secant'),
+    ([0.0, 1.0], [0.0, 1.0], [3.0, 3.0], r"keep w' > 0 inside every interval"),
     ([0.0, 1.0], [0.0, 0.9], [1.0, 1.0], 's must increase strictly from 0 to 1'),
     ([0.0, 1.0], [0.0, 1.0], [1.0, -1.0], r'slopes must be > 0'),
-    ([0.0, 1.0], [0.0, 1.0], [3.5, 1.0], 'less than three times the secant'),
+    ([0.0, 0.5, 1.0], [0.0, 0.5, 1.0], [1.0, 0.0, 1.0], r'slopes must be > 0 \(or 0 at the'),
+    ([0.0, 1.0], [0.0, 1.0], [5.0, 1.0], r"keep w' > 0 inside every interval"),
     ([0.0, 1.0], [0.0, float('nan')], [1.0, 1.0], 's must be finite'),
     ([[0.0, 1.0]], [0.0, 1.0], [1.0, 1.0], 'tau must be one-dimensional'),
 ])
@@ -277,3 +278,55 @@ def test_warped_effort_times_duration_does_not_depend_on_the_duration():
     # (Σ_i √E_i)² / T for least-effort warps: effort × T is the same at any T.
     short, long_ = (plan(*FIGURE_1, duration=d) for d in (0.25, 4.0))
     assert short.effort * 0.25 == pytest.approx(long_.effort * 4.0, rel=1e-9)
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+@pytest.mark.parametrize('fraction', [0.005, 0.02, 0.2])
+def test_ramped_warp_starts_and_ends_at_rest_on_the_same_path(seed, fraction):
+    warp = _random_warp(seed)
+    ramped, factor = warp.ramped(fraction)
+    assert ramped.slope[0] == 0.0 and ramped.slope[-1] == 0.0
+    assert ramped.rate(np.array([0.0, 1.0])) == pytest.approx([0.0, 0.0], abs=1e-14)
+    tau = np.linspace(0.0, 1.0, 20001)
+    s = ramped(tau)
+    assert np.all(np.diff(s) > 0.0) and s[0] == 0.0
+    assert s[-1] == pytest.approx(1.0, abs=1e-15)
+    assert factor > 1.0
+    # Each ramp replaces the stretch of path the original warp covers in
+    # fraction / (2 (1 - fraction)) of its time (about ``fraction`` of the new time at a
+    # constant pace), at each end.
+    cut = fraction / (2.0 * (1.0 - fraction))
+    assert warp.inverse(float(ramped.s[1])) == pytest.approx(cut, rel=1e-12)
+    assert warp.inverse(float(ramped.s[-2])) == pytest.approx(1.0 - cut, rel=1e-12)
+    # Between the ramps it is the original warp, shifted in time, at D times the pace.
+    inner = tau[(tau > ramped.tau[1]) & (tau < ramped.tau[-2])]
+    original = warp.inverse(float(ramped(np.array(inner[0]))))
+    shifted = original + (inner - inner[0]) * factor
+    assert ramped(inner) == pytest.approx(warp(shifted), abs=1e-12)
+    assert ramped.rate(inner) == pytest.approx(factor * warp.rate(shifted), rel=1e-9)
+    # On the ramps the pace rises linearly, below D times the original pace at the cut.
+    first = tau[tau <= ramped.tau[1]]
+    assert np.all(np.diff(ramped.rate(first)) > 0.0)
+    assert ramped.rate(first) == pytest.approx(ramped.slope[1] * first / ramped.tau[1],
+                                               rel=1e-9, abs=1e-12)
+    # The inverse works where the pace is zero.
+    assert ramped.inverse(1e-6) == pytest.approx(math.sqrt(2e-6 * ramped.tau[1]
+                                                           / ramped.slope[1]), rel=1e-6)
+
+
+def test_ramp_fraction_is_validated():
+    with pytest.raises(ConfigurationError, match=r'ramp fraction must be in \(0, 0.25\)'):
+        _random_warp(0).ramped(0.3)
+
+
+def test_ramp_raises_the_effort_of_a_constant_pace_as_its_formula_says():
+    identity = TimeWarp([0.0, 1.0], [0.0, 1.0], [1.0, 1.0])
+    for r in (0.01, 0.02, 0.1):
+        ramped, factor = identity.ramped(r)
+        share = ramped.tau[1]
+        nodes, weights = np.polynomial.legendre.leggauss(4)
+        left, width = ramped.tau[:-1, None], np.diff(ramped.tau)[:, None]
+        effort = float(np.sum(0.5 * width * weights * ramped.rate(
+            left + 0.5 * width * (nodes + 1.0)) ** 2))
+        assert effort == pytest.approx((1 - 4 * share / 3) / (1 - share) ** 2, rel=1e-12)
+        assert factor == pytest.approx(1.0 / (1.0 - share), rel=1e-12)

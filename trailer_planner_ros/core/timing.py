@@ -16,7 +16,7 @@ import numpy as np
 from .chart import Chart
 from .errors import UnreachableError
 from .quadrature import KRTrajectory
-from .segment import unit_commands_many, unit_summaries, warped_efforts
+from .segment import gauss_nodes, unit_commands_many, unit_summaries, warped_efforts
 from .warp import (WARP_TOLERANCE, TimeWarp, WarpFit, Weight, euclidean_weight, fit_warps,
                    limit_weight)
 
@@ -55,12 +55,17 @@ def time_scaling(pieces: list[Piece], hitch_length: float, total: float | None,
     segments), except those already known from a ranking of candidates; every piece
     keeps its summary.
 
-    Without ``warp`` every segment keeps the pace of its polynomial controls (the warps
-    are None). Without ``total``, each segment gets the shortest duration within the
+    Without ``warp`` a single segment keeps the pace of its polynomial controls (its
+    warp is None). Without ``total``, each segment gets the shortest duration within the
     limits; with it, ``total`` is shared in proportion to those needs, and
-    UnreachableError is raised when that breaks a given limit.
+    UnreachableError is raised when that breaks a given limit. Several segments without
+    ``warp`` keep that pace between ramps from and to rest (:func:`_ramped_scaling`).
 
     With ``warp``, see :func:`_warped_scaling`.
+
+    In a plan of several segments every segment's warp starts and ends at rest
+    (:meth:`.warp.TimeWarp.ramped`): the commands are continuous across the junctions,
+    0 on both sides.
     """
     summaries = unit_summaries([(piece.chart, piece.trajectory) for piece in pieces],
                                hitch_length, known=[piece.summary for piece in pieces])
@@ -68,6 +73,8 @@ def time_scaling(pieces: list[Piece], hitch_length: float, total: float | None,
         piece.summary = summary
     if warp:
         return _warped_scaling(pieces, summaries, hitch_length, total, speed, yaw)
+    if len(pieces) > 1:
+        return _ramped_scaling(pieces, summaries, hitch_length, total, speed, yaw)
     peaks = [(v1, v2) for v1, v2, _ in summaries]
     need = [max(v1 / (yaw or 1.0), v2 / (speed or 1.0)) for v1, v2 in peaks]
     need = [max(value, 1e-12) for value in need]
@@ -118,11 +125,18 @@ def _warped_scaling(pieces: list[Piece], summaries: list[tuple[float, float, flo
         values = unit_commands_many([items[i] for i in indices], grids)
         return [(v1, hitch_length * v2) for v1, v2 in values]
 
+    ramps = len(pieces) > 1
+
     def fitted(weight: Weight) -> list[WarpFit | None]:
         fits = fit_warps(evaluate, len(items), weight)
-        return [None if (fit.seen_v1 < (1.0 - WARP_TOLERANCE) * p1
+        kept = [None if (fit.seen_v1 < (1.0 - WARP_TOLERANCE) * p1
                          or fit.seen_v2 < (1.0 - WARP_TOLERANCE) * p2) else fit
                 for fit, (p1, p2, _) in zip(fits, summaries)]
+        if not ramps:
+            return kept
+        return [_ramped_fit(fit, items[k], hitch_length, weight) if fit
+                else _ramped_identity(items[k], summaries[k], hitch_length, weight)
+                for k, fit in enumerate(kept)]
 
     limited = speed is not None or yaw is not None
     if total is not None:
@@ -137,7 +151,7 @@ def _warped_scaling(pieces: list[Piece], summaries: list[tuple[float, float, flo
                  if fit else summary[:2] for fit, summary in zip(fits, summaries)]
         if not (limited and _too_fast([(a / d, b / d) for (a, b), d
                                        in zip(peaks, durations)], speed, yaw)):
-            return _warped_effort(pieces, fits, summaries, durations, hitch_length)
+            return _warped_effort(pieces, fits, summaries, durations, hitch_length, ramps)
     # Step 2: fastest within the limits, stretched to ``total`` if given.
     weight = limit_weight(speed, yaw)
     fits = fitted(weight)
@@ -151,17 +165,24 @@ def _warped_scaling(pieces: list[Piece], summaries: list[tuple[float, float, flo
             raise UnreachableError(f'duration {total:g} s is too short for the velocity '
                                    f'limits; it needs at least {sum(need):.6g} s')
         durations = [total * value / sum(need) for value in need]
-    return _warped_effort(pieces, fits, summaries, durations, hitch_length)
+    return _warped_effort(pieces, fits, summaries, durations, hitch_length, ramps)
 
 
 def _warped_effort(pieces: list[Piece], fits: list[WarpFit | None],
                    summaries: list[tuple[float, float, float]], durations: list[float],
-                   hitch_length: float) -> tuple[list[float], float, list[TimeWarp | None]]:
+                   hitch_length: float, ramped: bool = False
+                   ) -> tuple[list[float], float, list[TimeWarp | None]]:
     """Return the durations, the effort on the accurate rule and the warps of a timing.
 
     The warped segments' unit efforts by :func:`.segment.warped_efforts` (the fits'
     Simpson values choose the durations only); the others' from their summaries.
+    ``ramped``: the fits are those of :func:`_ramped_fit` and :func:`_ramped_identity`,
+    whose efforts are already on the accurate rule.
     """
+    if ramped:
+        return (durations, sum(fit.effort / d for fit, d in zip(fits, durations)
+                               if fit is not None),
+                [fit.warp if fit else None for fit in fits])
     unit = [summary[2] for summary in summaries]
     warped = [k for k, fit in enumerate(fits) if fit is not None]
     values = warped_efforts([(pieces[k].chart, pieces[k].trajectory,
@@ -171,3 +192,102 @@ def _warped_effort(pieces: list[Piece], fits: list[WarpFit | None],
         unit[k] = value
     return (durations, sum(e / d for e, d in zip(unit, durations)),
             [fit.warp if fit else None for fit in fits])
+
+
+#: Composite Gauss–Legendre rule of each ramp of a ramped warp (:func:`_ramped_fit`,
+#: :func:`_ramped_identity`): panels and nodes per panel. The commands of an un-warped
+#: segment may peak at its ends, where a path starts close to a chart boundary.
+_RAMP_PANELS, _RAMP_NODES = 8, 8
+
+
+def _ramp_points(warp: TimeWarp) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return w(τ) and w'(τ) on the first and last knot intervals, and weights in τ.
+
+    Also the quadrature weights in τ of the nodes (the points: both intervals' nodes of
+    the composite rule, then their panels' ends).
+    """
+    ends = [(warp.tau[0], warp.tau[1]), (warp.tau[-2], warp.tau[-1])]
+    gauss, quadrature = _composite(ends)
+    edges = np.concatenate([np.linspace(a, b, _RAMP_PANELS + 1) for a, b in ends])
+    tau = np.concatenate([gauss, edges])
+    return warp(tau), warp.rate(tau), quadrature
+
+
+def _composite(intervals: list[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and weights of the ramps' composite rule on each interval, concatenated."""
+    nodes, weights = gauss_nodes(_RAMP_NODES, _RAMP_PANELS)
+    return (np.concatenate([a + (b - a) * nodes for a, b in intervals]),
+            np.concatenate([(b - a) * weights for a, b in intervals]))
+
+
+def _ramped_fit(fit: WarpFit, item: tuple[Chart, KRTrajectory], hitch_length: float,
+                weight: Weight) -> WarpFit:
+    """Return a fit with its warp ramped from and to rest (:meth:`.warp.TimeWarp.ramped`).
+
+    Between the ramps the warped commands are the fit's times the speed-up D; on the
+    ramps they are evaluated (Gauss nodes and points along each ramp) for the level and
+    the peaks. The effort is on the accurate rule (:func:`.segment.warped_efforts`).
+    """
+    warp, factor = fit.warp.ramped()
+    s, rate, _ = _ramp_points(warp)
+    (v1, v2), = unit_commands_many([item], [s])
+    v2 = hitch_length * v2
+    level = max(fit.level * factor, float(np.max(weight(v1, v2) * rate)))
+    peak_v1 = max(fit.peak_v1 * factor, float(np.max(np.abs(v1) * rate)))
+    peak_v2 = max(fit.peak_v2 * factor, float(np.max(np.abs(v2) * rate)))
+    effort, = warped_efforts([(item[0], item[1], warp)], hitch_length)
+    return WarpFit(warp, level, effort, peak_v1, peak_v2, fit.seen_v1, fit.seen_v2)
+
+
+def _ramped_identity(item: tuple[Chart, KRTrajectory], summary: tuple[float, float, float],
+                     hitch_length: float, weight: Weight) -> WarpFit:
+    """Return the fit of the polynomial controls' own pace between ramps from and to rest.
+
+    The warp is the identity ramped (:meth:`.warp.TimeWarp.ramped`): pace D between the
+    ramps, less on them, so the peaks and the level are at most D times the summary's.
+    Its unit effort: D ∫_{sa}^{sb} g ds (g = ṽ1² + L² ṽ2²; the summary's ∫_0^1 g ds less
+    the ramps' stretches of path) plus ∫ g(w) w'² dτ over the ramps, both stretches by
+    Gauss–Legendre.
+    """
+    identity = TimeWarp(np.array([0.0, 1.0]), np.array([0.0, 1.0]), np.array([1.0, 1.0]))
+    warp, factor = identity.ramped()
+    s, rate, quadrature = _ramp_points(warp)
+    stretches, stretch_weights = _composite([(0.0, float(warp.s[1])),
+                                             (float(warp.s[-2]), 1.0)])
+    (v1, v2), (w1, w2) = unit_commands_many([item, item], [s, stretches])
+    g = v1 ** 2 + (hitch_length * v2) ** 2
+    count = quadrature.size
+    ramps = float(np.sum(quadrature * g[:count] * rate[:count] ** 2))
+    middle = summary[2] - float(np.sum(stretch_weights * (w1 ** 2 + (hitch_length * w2) ** 2)))
+    peak_v1, peak_v2 = summary[0] * factor, summary[1] * factor
+    level = float(weight(np.array(peak_v1), np.array(peak_v2)))
+    return WarpFit(warp, level, factor * middle + ramps, peak_v1, peak_v2, summary[0],
+                   summary[1])
+
+
+def _ramped_scaling(pieces: list[Piece], summaries: list[tuple[float, float, float]],
+                    hitch_length: float, total: float | None, speed: float | None,
+                    yaw: float | None) -> tuple[list[float], float, list[TimeWarp | None]]:
+    """Time several segments at their polynomial controls' pace, ramped from and to rest.
+
+    As the un-warped timing of :func:`time_scaling` (durations from the peak commands),
+    with each segment's peaks those of :func:`_ramped_identity` (at most D times the
+    un-warped ones) and its effort that of the ramped pace.
+    """
+    weight = limit_weight(speed or 1.0, yaw or 1.0)
+    fits = [_ramped_identity((piece.chart, piece.trajectory), summary, hitch_length, weight)
+            for piece, summary in zip(pieces, summaries)]
+    peaks = [(fit.peak_v1, fit.peak_v2) for fit in fits]
+    need = [max(max(v1 / (yaw or 1.0), v2 / (speed or 1.0)), 1e-12) for v1, v2 in peaks]
+    if total is None:
+        durations = need
+    else:
+        durations = [total * value / sum(need) for value in need]
+        if (speed is not None or yaw is not None) and _too_fast(
+                [(v1 / d, v2 / d) for (v1, v2), d in zip(peaks, durations)], speed, yaw):
+            shortest = sum(need) if speed is not None and yaw is not None else None
+            hint = f'; it needs at least {shortest:.6g} s' if shortest else ''
+            raise UnreachableError(f'duration {total:g} s is too short for the velocity '
+                                   f'limits{hint}')
+    effort = sum(fit.effort / d for fit, d in zip(fits, durations))
+    return durations, effort, [fit.warp for fit in fits]

@@ -18,6 +18,10 @@ g(s) > 0 of the unit commands so that the warped weight g(w(τ)) w'(τ) is nearl
 
 The un-warped pace w(τ) = τ (the paper's polynomial controls in time) has commands that
 peak where the path grazes a chart boundary; a warp spreads them over the segment.
+
+In a plan of several segments every segment's pace starts and ends at rest
+(:meth:`TimeWarp.ramped`, w'(0) = w'(1) = 0), so that the commands are continuous across
+the junctions: both sides of a junction command 0.
 """
 
 from __future__ import annotations
@@ -32,7 +36,8 @@ import numpy as np
 from .errors import ConfigurationError
 
 __all__ = ['TimeWarp', 'WarpFit', 'Weight', 'euclidean_weight', 'fit_warps', 'limit_weight',
-           'WARP_START_KNOTS', 'WARP_TOLERANCE', 'WARP_ROUNDS', 'WARP_MAX_KNOTS', 'WARP_FLOOR']
+           'WARP_START_KNOTS', 'WARP_TOLERANCE', 'WARP_ROUNDS', 'WARP_MAX_KNOTS', 'WARP_FLOOR',
+           'WARP_RAMP']
 
 #: Knots of a fit's first round (equally spaced in s).
 WARP_START_KNOTS = 9
@@ -49,6 +54,12 @@ WARP_MAX_KNOTS = 513
 #: smoothly there instead of within a few milliseconds, for plans a few percent longer
 #: at the limits and of about 1 % more effort at a given duration (docs/tuning.md).
 WARP_FLOOR = 0.3
+#: Share of a segment's duration over which its pace rises from rest at its start, and
+#: as much over which it falls back to rest at its end, in a plan of several segments
+#: (:meth:`TimeWarp.ramped`): the commands are continuous across the junctions (both
+#: sides are 0 there). A linear ramp over a share r at each end raises the effort of a
+#: path at constant speed by the factor (1 − 4 r / 3) / (1 − r)² ≈ 1 + 2 r / 3.
+WARP_RAMP = 0.02
 
 
 def _slope_bound(tau: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -56,6 +67,25 @@ def _slope_bound(tau: np.ndarray, s: np.ndarray) -> np.ndarray:
     secant = np.diff(s) / np.diff(tau)
     return 3.0 * np.minimum(np.concatenate([secant[:1], secant]),
                             np.concatenate([secant, secant[-1:]]))
+
+
+def _increasing(tau: np.ndarray, s: np.ndarray, slope: np.ndarray) -> bool:
+    """Whether the cubic Hermite pieces have w' > 0 inside every interval (exactly).
+
+    On an interval of width h, secant δ and end slopes m0, m1 ≥ 0, w' in the local
+    coordinate u ∈ [0, 1] is the quadratic A u² + B u + m0 with A = 3 (m0 + m1) − 6 δ and
+    B = 6 δ − 4 m0 − 2 m1; it is positive inside when its ends are ≥ 0 and, where its
+    vertex lies inside with A > 0, its value there is positive. (The Fritsch–Carlson
+    condition, slopes below three secants, is a sufficient one.)
+    """
+    delta = np.diff(s) / np.diff(tau)
+    m0, m1 = slope[:-1], slope[1:]
+    a = 3.0 * (m0 + m1) - 6.0 * delta
+    b = 6.0 * delta - 4.0 * m0 - 2.0 * m1
+    with np.errstate(divide='ignore', invalid='ignore'):
+        vertex = np.where(a > 0.0, -b / (2.0 * a), -1.0)
+        low = np.where((vertex > 0.0) & (vertex < 1.0), m0 - b * b / (4.0 * a), 1.0)
+    return bool(np.all(low > 0.0) and np.all(delta > 0.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,8 +99,9 @@ class TimeWarp:
     s : numpy.ndarray, shape (k,)
         w at the knots, strictly increasing from 0 to 1.
     slope : numpy.ndarray, shape (k,)
-        w' at the knots, > 0 and less than three times the secant slope of each adjacent
-        interval (Fritsch–Carlson: w' is then > 0 throughout).
+        w' at the knots, > 0 (or 0 at τ = 0 and τ = 1: a pace that starts or ends at
+        rest), such that w' > 0 inside every interval (for instance less than three
+        times the secant slope of each adjacent interval, the Fritsch–Carlson condition).
 
     Raises
     ------
@@ -104,9 +135,12 @@ class TimeWarp:
             if value[0] != 0.0 or value[-1] != 1.0 or not np.all(np.diff(value) > 0.0):
                 raise ConfigurationError(f'time warp {name} must increase strictly from 0 '
                                          f'to 1')
-        if not (np.all(slope > 0.0) and np.all(slope < _slope_bound(tau, s))):
-            raise ConfigurationError('time warp slopes must be > 0 and less than three '
-                                     'times the secant slope of each adjacent interval')
+        if not (np.all(slope >= 0.0) and np.all(slope[1:-1] > 0.0)):
+            raise ConfigurationError('time warp slopes must be > 0 (or 0 at the ends)')
+        if not _increasing(tau, s, slope):
+            raise ConfigurationError('time warp slopes must keep w\' > 0 inside every '
+                                     'interval (for instance less than three times the '
+                                     'secant slope of each adjacent interval)')
         object.__setattr__(self, '_tau_list', tau.tolist())
 
     @classmethod
@@ -124,6 +158,55 @@ class TimeWarp:
         tau[-1] = 1.0
         slope = np.minimum(total / g, _slope_bound(tau, s) * (1.0 - 1e-12))
         return cls(tau, s.copy(), slope)
+
+    def ramped(self, fraction: float | None = None) -> tuple['TimeWarp', float]:
+        """Return this warp with its pace brought to rest at both ends, and its speed-up.
+
+        The path is the same, traversed in the same order: near each end (about
+        ``fraction`` of the new time, default :data:`WARP_RAMP`) the pace w' rises
+        linearly from 0 to its value where the original warp is cut, and in between the
+        new warp is the original one shifted in time, so its pace is that of the
+        original times the speed-up factor D ≥ 1 (the new time is shorter there by D,
+        as each ramp takes twice the time the original took over its stretch of path).
+        The commands of a segment with the returned warp are therefore 0 at both ends
+        and continuous in between, and at most D times the original's peaks.
+
+        Parameters
+        ----------
+        fraction : float, optional
+            Share of the new normalised time of each ramp, in (0, 0.25).
+
+        Returns
+        -------
+        warp : TimeWarp
+            w'(0) = w'(1) = 0.
+        factor : float
+            D: the new pace over the original's, in the middle (the ramps' pace is less
+            than D times the original's at the cut).
+
+        Raises
+        ------
+        ConfigurationError
+            ``fraction`` outside (0, 0.25).
+        """
+        fraction = WARP_RAMP if fraction is None else float(fraction)
+        if not 0.0 < fraction < 0.25:
+            raise ConfigurationError(f'ramp fraction must be in (0, 0.25), got {fraction!r}')
+        # Cut the original warp at τa and 1 − τa: a linear ramp over the same stretch of
+        # path takes 2 sa / ma, so each ramp lasts about 2 τa of 1 + 2 τa in all.
+        cut = fraction / (2.0 * (1.0 - fraction))
+        sa, ma = self.at(cut)
+        sb, mb = self.at(1.0 - cut)
+        inner = (self.tau > cut) & (self.tau < 1.0 - cut)
+        ramp_a, ramp_b = 2.0 * sa / ma, 2.0 * (1.0 - sb) / mb
+        times = np.concatenate([[0.0, ramp_a], ramp_a + self.tau[inner] - cut,
+                                [ramp_a + 1.0 - 2.0 * cut, ramp_a + 1.0 - 2.0 * cut + ramp_b]])
+        factor = float(times[-1])
+        values = np.concatenate([[0.0, sa], self.s[inner], [sb, 1.0]])
+        slopes = np.concatenate([[0.0, ma], self.slope[inner], [mb, 0.0]]) * factor
+        times = times / factor
+        times[-1] = 1.0
+        return TimeWarp(times, values, slopes), factor
 
     def _pieces(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Interval index, local coordinate u ∈ [0, 1] and width of each τ (clipped)."""
