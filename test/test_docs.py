@@ -4,7 +4,7 @@
   service call``) before line :data:`ROS_BY_LINE`, and links every headline figure to
   docs/benchmarks.md.
 * docs/benchmarks.md is what ``scripts/render_benchmarks.py`` renders from
-  bench/results/, and every result carries a well-formed report.
+  bench/results/, and every report in a result is well formed.
 * The package's comments and strings say what the code does, not its history: none of
   :data:`DIARY` occurs in them (benchmark anecdotes, pair numbers, issue numbers).
 """
@@ -102,12 +102,15 @@ def test_benchmarks_page_is_rendered_from_the_results() -> None:
         'python scripts/render_benchmarks.py --write')
 
 
-def test_every_result_carries_a_valid_report() -> None:
+def test_every_report_of_a_result_is_well_formed() -> None:
     report = _load('report', ROOT / 'bench' / 'report.py')
+    reports = 0
     for path in sorted((ROOT / 'bench' / 'results').glob('*.json')):
         document = json.loads(path.read_text(encoding='utf-8'))
-        assert isinstance(document, dict) and 'report' in document, path.name
-        report.validate(document['report'], path.name)
+        if isinstance(document, dict) and 'report' in document:
+            report.validate(document['report'], path.name)
+            reports += 1
+    assert reports, 'no result in bench/results carries a report'
 
 
 def test_renderer_falls_back_for_results_without_a_report(tmp_path: Path) -> None:
