@@ -84,7 +84,7 @@ RESIMULATION_ALLOWANCE = 60.0
 #: Numbers of trailers of the random cases.
 TRAILER_COUNTS = (1, 2, 3, 4)
 
-#: The issue's targets.
+#: The targets of the comparison (success, speed and effort against the baseline).
 TARGETS = {
     'success_ours': 1.0,          # fraction of cases, both modes
     'ratio_gentle': 20.0,         # median baseline time / gentle time, at least
