@@ -18,7 +18,7 @@ source that uses only ``+ − × ÷`` (so it runs on floats for one point and on
 for many) and compiled with :func:`compile`.
 
 Cost: building the graph is linear in its size; the size grows roughly geometrically
-with n (see the README for the measured numbers per n).
+with n (docs/benchmarks.md, bench_chart, gives the sizes and times per n).
 """
 
 from __future__ import annotations
