@@ -94,6 +94,20 @@ def test_readme_headline_figures_link_to_their_benchmarks() -> None:
             assert f'\n## {anchor}\n' in page, f'docs/benchmarks.md has no section {anchor}'
 
 
+@pytest.mark.timeout(120)
+def test_readme_python_example_runs_and_reaches_the_goal(capsys) -> None:
+    text = (ROOT / 'README.md').read_text(encoding='utf-8')
+    section = text.split('## Python API', 1)[1]
+    code = section.split('```python\n', 1)[1].split('```', 1)[0]
+    assert len(code.splitlines()) <= 10
+    exec(compile(code, 'README.md', 'exec'), {})  # noqa: S102  (the README's own example)
+    final = capsys.readouterr().out.split(']', 1)[1]
+    values = [float(v) for v in final.replace('[', ' ').replace(']', ' ').split()]
+    assert len(values) == 5
+    assert max(abs(a - b) for a, b in zip(values, [0.0, 1.0, 0.0, 0.7853981633974483,
+                                                   2.356194490192345])) < 1e-6
+
+
 def test_benchmarks_page_is_rendered_from_the_results() -> None:
     renderer = _load('render_benchmarks', ROOT / 'scripts' / 'render_benchmarks.py')
     page = (ROOT / 'docs' / 'benchmarks.md').read_text(encoding='utf-8')
