@@ -80,8 +80,9 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions, params
-from .core import ChartDomainError, ConfigurationError, TrailerPlannerError
-from .integration import integrate_commands, rk4
+from .core import ChartDomainError, ConfigurationError, Plan, TrailerPlannerError
+from .core.tracking import Tracker, TrackingLaw, period_command
+from .integration import integrate_commands
 from .planning_process import PlanningAborted, PlanningProcess, PlanningProcessError
 
 __all__ = ['TrailerPlannerNode', 'main', 'IDLE', 'EXECUTING', 'DONE', 'FAILED']
@@ -154,6 +155,7 @@ class _Execution:
     replan_wanted: bool = False
     freeze: Optional[np.ndarray] = None
     hold_event: threading.Event = field(default_factory=threading.Event)
+    tracker: Any = None  # core.tracking.Tracker of the plan (made at the first command)
 
 
 class _PlanRefused(Exception):
@@ -606,48 +608,27 @@ class TrailerPlannerNode(Node):
             self._hold(ex, zeta, stamp)
             return
         previous = self._history[-1][1:] if self._history else (0.0, 0.0)
-        hitch = float(self._values['hitch_length'])
+        if ex.tracker is None:
+            # The re-anchoring law on a core plan (a stand-in plan of the tests: the
+            # paper's closed loop on its own commands).
+            law = TrackingLaw() if isinstance(plan, Plan) else None
+            ex.tracker = Tracker(plan, law)
         try:
-            # Midpoint of the period, predicted with the previous command (the error of
-            # that guess is O(dt^2), which keeps the loop second-order accurate).
-            z_mid = rk4(zeta, previous[0], previous[1], 0.5 * dt, hitch)
-            pace = 1.0
-            for _ in range(2):
-                # The plan's commands at the measured configuration, at the pace that
-                # keeps them within the limits: where the closed loop's correction would
-                # exceed a limit, the node moves on along the plan more slowly (the same
-                # path; the system is driftless). Once more at the slower pace's midpoint.
-                s1 = min(s0 + pace * dt, duration)
-                w1, w2 = plan.feedback_commands(0.5 * (s0 + s1), z_mid)
-                used = (s1 - s0) / dt
-                v1, v2 = float(w1) * used, float(w2) * used
-                within = self._within_limits(v1, v2)
-                if within >= 1.0:
-                    break
-                pace = max(MIN_PACE, used * within)
+            # Re-anchor the running segment from the configuration predicted at the
+            # period's start when the law says so, then the period's command at its
+            # midpoint, slowed along the plan where it would exceed a limit.
+            ex.tracker = ex.tracker.update(s0, zeta)
+            command = period_command(ex.tracker, s0, zeta, previous, dt,
+                                     float(self._values['hitch_length']),
+                                     float(self._values['max_speed']),
+                                     float(self._values['max_yaw_rate']))
         except ChartDomainError as exc:
             self._start_hold(ex, f'configuration left the chart of the plan: {exc}',
                              replan=True)
             self._hold(ex, zeta, stamp)
             return
-        if not (math.isfinite(v1) and math.isfinite(v2)):
-            raise ConfigurationError(f'non-finite command v1={v1!r}, v2={v2!r}')
-        if within < 1.0:
-            # Into the limits (the midpoint's commands were still a little above them),
-            # but not slower than MIN_PACE (a last, short period may be slower).
-            factor = within if used <= MIN_PACE else max(within, MIN_PACE / used)
-            v1, v2, s1 = v1 * factor, v2 * factor, s0 + (s1 - s0) * factor
-        ex.plan_time, ex.pace = s1, (s1 - s0) / dt
-        self._publish_command(v1, v2, stamp)
-
-    def _within_limits(self, v1: float, v2: float) -> float:
-        """Return the factor (≤ 1) that brings (v1, v2) within the limits, or 1."""
-        factor = 1.0
-        for value, limit in ((v1, float(self._values['max_yaw_rate'])),
-                             (v2, float(self._values['max_speed']))):
-            if abs(value) > limit > 0.0:
-                factor = min(factor, limit / abs(value))
-        return factor
+        ex.plan_time, ex.pace = command.t_end, (command.t_end - s0) / dt
+        self._publish_command(command.v1, command.v2, stamp)
 
     def _settle(self, ex: _Execution, meas: _Measurement, stamp: int) -> None:
         """Stand still after the plan; judge the end on a measurement taken after the stop.
