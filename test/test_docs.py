@@ -16,6 +16,7 @@ import io
 import json
 from pathlib import Path
 import re
+import shlex
 import tokenize
 
 import pytest
@@ -106,6 +107,23 @@ def test_readme_python_example_runs_and_reaches_the_goal(capsys) -> None:
     assert len(values) == 5
     assert max(abs(a - b) for a, b in zip(values, [0.0, 1.0, 0.0, 0.7853981633974483,
                                                    2.356194490192345])) < 1e-6
+
+
+@pytest.mark.timeout(180)
+def test_readme_command_lines_run(tmp_path: Path, monkeypatch, capsys) -> None:
+    pytest.importorskip('matplotlib')
+    from trailer_planner_ros import cli
+    text = (ROOT / 'README.md').read_text(encoding='utf-8')
+    section = text.split('## Command line', 1)[1]
+    block = section.split('```bash\n', 1)[1].split('```', 1)[0]
+    commands = [shlex.split(line) for line in block.replace('\\\n', ' ').splitlines()
+                if line.strip() and not line.lstrip().startswith('#')]
+    assert commands and all(words[0] == 'trailer-plan' for words in commands)
+    monkeypatch.chdir(tmp_path)
+    for words in commands:
+        assert cli.main(words[1:]) == 0, words
+    assert (tmp_path / 'figure2.png').stat().st_size > 0
+    assert 'closed-loop error' in capsys.readouterr().out
 
 
 def test_benchmarks_page_is_rendered_from_the_results() -> None:
