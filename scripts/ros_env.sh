@@ -21,12 +21,16 @@ ensure_venv() {
         2> >(grep -v 'is ignored: it is neither' >&2)
     local script
     for script in trailer_planner trailer_simulator trailer-plan; do
-        if [ ! -x "$VENV/bin/$script" ]; then
-            echo "console script $script was not installed in $VENV/bin" >&2
+        if [ ! -x "$VENV/bin/$script" ] || [ ! -x "$VENV/lib/trailer_planner_ros/$script" ]; then
+            echo "$script was not installed in $VENV/bin and $VENV/lib/trailer_planner_ros" >&2
             return 1
         fi
     done
 }
+
+# The ament index of the venv (ROS 2 wheels and this package): ros2 run, ros2 pkg and
+# get_package_share_directory find the package there.
+export AMENT_PREFIX_PATH=$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}
 
 RUN_DIR=$(mktemp -d "${TMPDIR:-/tmp}/trailer_planner_run.XXXXXX")
 export ROS_LOG_DIR=$RUN_DIR/log

@@ -5,9 +5,10 @@ services) against its schema at run time, with :func:`validate`, a small validat
 the JSON Schema subset the files use (no third-party dependency at run time; the
 tests cross-check it against the ``jsonschema`` package).
 
-The folder is looked up, in order, at ``$TRAILER_PLANNER_SCHEMA_DIR``, in the package's
-ament share directory, under ``<sys.prefix>/share/trailer_planner_ros/msg_schemas``
-(a pip install) and beside the source tree (a checkout or an editable install).
+The folder is looked up, in order, at ``$TRAILER_PLANNER_SCHEMA_DIR``, beside the
+source tree (a checkout, an editable or a colcon symlink install: the files being
+edited, not the copies an install made), in the package's ament share directory and
+under ``<sys.prefix>/share/trailer_planner_ros/msg_schemas`` (a pip install).
 """
 
 from __future__ import annotations
@@ -34,13 +35,13 @@ def _candidates() -> list:
     env = os.environ.get('TRAILER_PLANNER_SCHEMA_DIR')
     if env:
         found.append(Path(env))
+    found.append(Path(__file__).resolve().parent.parent / 'msg_schemas')
     try:
         from ament_index_python.packages import get_package_share_directory
         found.append(Path(get_package_share_directory(PACKAGE)) / 'msg_schemas')
     except Exception:  # not in an ament index (pip install, source tree)
         pass
     found.append(Path(sys.prefix) / 'share' / PACKAGE / 'msg_schemas')
-    found.append(Path(__file__).resolve().parent.parent / 'msg_schemas')
     return found
 
 
