@@ -43,13 +43,16 @@ def test_rviz_config_shows_topics_the_planner_publishes():
     yaml = __import__('yaml')
     config = yaml.safe_load((ROOT / 'rviz' / 'trailer_planner.rviz').read_text())
     document = json.loads((ROOT / 'msg_schemas' / 'interfaces.json').read_text())
-    planner = next(n for n in document['nodes'] if n['name'] == 'trailer_planner')
-    published = {t['name']: t['type'] for t in planner['topics']
+    # Relative names, as RViz resolves them in its own namespace (the nodes' one).
+    published = {t['name'].replace('~', node['name']): t['type']
+                 for node in document['nodes'] for t in node['topics']
                  if t['direction'] == 'publishes'}
     displays = config['Visualization Manager']['Displays']
-    shown = {d['Topic']['Value'].lstrip('/'): d['Class'] for d in displays if 'Topic' in d}
+    shown = {d['Topic']['Value']: d['Class'] for d in displays if 'Topic' in d}
     assert shown == {'markers': 'rviz_default_plugins/MarkerArray',
-                     'planned_path': 'rviz_default_plugins/Path'}
-    assert published['markers'] == 'visualization_msgs/msg/MarkerArray'
-    assert published['planned_path'] == 'nav_msgs/msg/Path'
+                     'planned_path': 'rviz_default_plugins/Path',
+                     'trailer_simulator/markers': 'rviz_default_plugins/MarkerArray',
+                     'odom': 'rviz_default_plugins/Odometry'}
+    for topic, display in shown.items():
+        assert published[topic].split('/')[-1] == display.split('/')[-1], topic
     assert config['Visualization Manager']['Global Options']['Fixed Frame'] == 'odom'

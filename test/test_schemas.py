@@ -81,8 +81,11 @@ def test_running_node_matches_description(harness, node_name):
     ns = node.get_namespace()
 
     live = {}
+    private = node.get_fully_qualified_name() + '/'
     for pub in node.publishers:
-        if pub.topic_name not in STANDARD_TOPICS or (
+        if pub.topic_name.startswith(private):  # ~/name
+            live[('~/' + pub.topic_name[len(private):], 'publishes')] = pub
+        elif pub.topic_name not in STANDARD_TOPICS or (
                 pub.topic_name == '/clock' and node_name == 'trailer_simulator'):
             live[(relative(pub.topic_name, ns), 'publishes')] = pub
     for sub in node.subscriptions:
@@ -102,7 +105,6 @@ def test_running_node_matches_description(harness, node_name):
                                   'transient_local': DurabilityPolicy.TRANSIENT_LOCAL}[
             entry['qos']['durability']], key
 
-    private = node.get_fully_qualified_name() + '/'
     services = {}
     for srv in node.services:
         full = node.resolve_service_name(srv.srv_name)

@@ -19,7 +19,7 @@ from typing import Any, Iterable, Optional
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, Quaternion, TwistStamped
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 from numpy.typing import ArrayLike
 from sensor_msgs.msg import JointState
@@ -37,11 +37,13 @@ __all__ = [
     'path_bytes_from_plan', 'trajectory_bytes_from_plan',
     'body_positions',
     'markers_for', 'plan_path_xy', 'diagnostic_array', 'plan_summary', 'plan_response_json',
-    'error_json', 'cancel_json', 'reset_json', 'BASE_FRAME', 'MAX_SAMPLES', 'VISUAL_RATE',
+    'error_json', 'cancel_json', 'reset_json', 'odometry_from_configuration', 'BASE_FRAME',
+    'MAX_SAMPLES', 'VISUAL_RATE',
     'MARKER_PATH_POINTS',
 ]
 
-#: Frame of the car, used in cmd_vel headers.
+#: Frame of the car (REP-105 ``base_link``: at the midpoint of the car's rear axle, x
+#: forward along theta_n, z up): the frame of cmd_vel and of the odometry's twist.
 BASE_FRAME = 'base_link'
 #: Largest number of samples in a published path or trajectory.
 MAX_SAMPLES = 2000
@@ -340,6 +342,46 @@ def _body_markers(ns: str, zeta: np.ndarray, hitch_length: float, header: Header
         marker.color = color
         out.append(marker)
     return out
+
+
+def odometry_from_configuration(zeta: ArrayLike, v1: float, v2: float, stamp_ns: int,
+                                frame_id: str, hitch_length: float,
+                                child_frame_id: str = BASE_FRAME) -> Odometry:
+    """Return the car's odometry (REP-105) at configuration ``zeta`` under (v1, v2).
+
+    Parameters
+    ----------
+    zeta : array_like, shape (n + 3,)
+        Configuration (x, y, theta_0..theta_n), x and y in m in ``frame_id``.
+    v1, v2 : float
+        The command in force: yaw rate (rad/s) and speed (m/s) of the car.
+    stamp_ns : int
+        Time the configuration refers to (ns).
+    frame_id : str
+        Fixed frame of the pose (``odom``).
+    hitch_length : float
+        L in m: the car's axle is ``n`` hitches ahead of the last trailer's
+        (:func:`body_positions`).
+    child_frame_id : str
+        Frame of the twist (the car, ``base_link``).
+
+    Returns
+    -------
+    nav_msgs.msg.Odometry
+        Pose: the midpoint of the car's axle, heading theta_n; twist in the car's
+        frame: ``linear.x = v2``, ``angular.z = v1`` (the car does not slip sideways).
+        The covariances are zero: the simulator's state is exact (noise aside).
+    """
+    z = np.asarray(zeta, dtype=float)
+    car = body_positions(z, hitch_length)[-1]
+    msg = Odometry()
+    msg.header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position = Point(x=float(car[0]), y=float(car[1]), z=0.0)
+    msg.pose.pose.orientation = _yaw_quaternion(float(z[-1]))
+    msg.twist.twist.linear.x = float(v2)
+    msg.twist.twist.angular.z = float(v1)
+    return msg
 
 
 def plan_path_xy(plan: Any, samples: Any = None) -> np.ndarray:

@@ -102,13 +102,19 @@ def _zeros(trailers: int) -> list:
     return [0.0] * (int(trailers) + 3)
 
 
+#: Numbers of trailers the nodes accept: the range the planner is tested for.
+TRAILERS_RANGE = (1, 5)
 _TRAILERS = ParamSpec(
-    'trailers', 'integer', 2, 'number n of trailers behind the car (read-only)', None, 1, 10,
-    read_only=True)
+    'trailers', 'integer', 2, 'number n of trailers behind the car (read-only; the range the '
+    'planner is tested for)', None, TRAILERS_RANGE[0], TRAILERS_RANGE[1], read_only=True)
 _HITCH = ParamSpec(
     'hitch_length', 'double', 1.0, 'hitch length L between consecutive axles', 'm', 0.01, 100.0)
-_FRAME = ParamSpec(
-    'frame_id', 'string', 'odom', 'fixed frame of x, y and of the published path and markers',
+_PLANNER_FRAME = ParamSpec(
+    'frame_id', 'string', 'odom', 'fixed frame of x, y (of configuration and goal) and of '
+    'the published planned_path, planned_trajectory and markers', constraints='non-empty')
+_SIMULATOR_FRAME = ParamSpec(
+    'frame_id', 'string', 'odom', 'fixed frame of what the simulator publishes: the '
+    'header of configuration, odom (the parent of base_link) and ~/markers',
     constraints='non-empty')
 
 #: Parameters of the planner node, in declaration order.
@@ -129,7 +135,7 @@ PLANNER_PARAMETERS: tuple = (
               100.0),
     ParamSpec('command_rate', 'double', 100.0, 'rate of cmd_vel while executing', 'Hz',
               1.0, 1000.0),
-    _FRAME,
+    _PLANNER_FRAME,
     ParamSpec('goal', 'double_array', None,
               'goal configuration (x, y, theta_0..theta_n) used by ~/plan; not set until given',
               'm, m, rad...', constraints='trailers + 3 finite values'),
@@ -190,7 +196,7 @@ SIMULATOR_PARAMETERS: tuple = (
               'period (plus at most measurement_delay), so that a commander with this '
               'period gets every tick and no command is late; the clock waits at most '
               'command_timeout of wall time for a command', 's', 0.0, 1.0),
-    _FRAME,
+    _SIMULATOR_FRAME,
 )
 
 
@@ -212,7 +218,11 @@ def check(spec: ParamSpec, value: Any, trailers: int) -> Optional[str]:
     trailers : int
         The node's number of trailers.
     """
-    if spec.type == 'double':
+    if spec.type == 'integer':
+        if spec.low is not None and spec.high is not None and not (
+                spec.low <= value <= spec.high):
+            return f'{spec.name} must lie in [{spec.low}, {spec.high}], got {value!r}'
+    elif spec.type == 'double':
         if not _finite(value):
             return f'{spec.name} must be a finite number, got {value!r}'
         if spec.low is not None and spec.high is not None and not (
@@ -262,6 +272,13 @@ def declare(node: Node, specs: Sequence[ParamSpec],
         n = trailers if trailers is not None else values.get('trailers', 0)
         default = spec.default_for(n)
         initial: Any = _TYPES[spec.type][1] if default is None else default
+        # A start-up value outside the range is refused here with its reason (rclpy
+        # would refuse it too, with a message that does not name the range).
+        given = getattr(node, '_parameter_overrides', {}).get(spec.name)
+        if spec.type == 'integer' and given is not None and isinstance(given.value, int):
+            reason = check(spec, given.value, n)
+            if reason:
+                raise ValueError(f'parameter {reason}')
         try:
             parameter = node.declare_parameter(spec.name, initial, spec.descriptor())
         except Exception as exc:  # rclpy raises several types for a bad override

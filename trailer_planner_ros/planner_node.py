@@ -4,7 +4,8 @@ Interfaces (machine-readable in ``msg_schemas/interfaces.json``): subscribes
 ``configuration`` and ``goal`` (sensor_msgs/JointState), serves ``~/plan`` and
 ``~/cancel`` (std_srvs/Trigger, JSON messages), publishes ``cmd_vel``
 (geometry_msgs/TwistStamped), ``planned_path``, ``planned_trajectory``, ``markers``
-and ``status``.
+and ``status``, the same diagnostics also on ``/diagnostics`` (docs/ros.md: frames,
+QoS, time).
 
 Execution. Commands are stamped on a grid of 1/``command_rate`` (node clock, so
 simulated time with ``use_sim_time``). For the period starting at stamp t_k the node
@@ -224,6 +225,8 @@ class TrailerPlannerNode(Node):
                                                      latched)
         self._markers_pub = self.create_publisher(MarkerArray, 'markers', latched)
         self._status_pub = self.create_publisher(DiagnosticArray, 'status', reliable)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                      reliable)
         self.create_subscription(JointState, 'configuration', self._on_configuration,
                                  qos_profile_sensor_data, callback_group=self._control)
         self.create_subscription(JointState, 'goal', self._on_goal, reliable,
@@ -1084,9 +1087,11 @@ class TrailerPlannerNode(Node):
         try:
             values = self.status_values()
             state = values.pop('state')
-            self._status_pub.publish(conversions.diagnostic_array(
-                f'{self.get_fully_qualified_name()}: execution', state, self._now_ns(),
-                values))
+            name = self.get_fully_qualified_name()
+            msg = conversions.diagnostic_array(f'{name}: execution', state, self._now_ns(),
+                                               values, hardware_id=name)
+            self._status_pub.publish(msg)
+            self._diagnostics_pub.publish(msg)
         except Exception as exc:
             self.get_logger().error(f'publishing status failed: {exc!r}')
 

@@ -1,10 +1,19 @@
 """Companion simulator node ``trailer_simulator``: the n-trailer driven by cmd_vel.
 
 It integrates the model (same n and L as the planner) under the received commands,
-publishes ``configuration`` at ``publish_rate`` and, when ``publish_clock`` is true
-(the default), is the clock source: ``/clock`` starts at 0 and advances by ``step``
-of simulated time every ``step / real_time_factor`` of wall time (at least 2 ms), so
-nodes run with ``use_sim_time:=true`` go faster than real time.
+publishes ``configuration`` and the car's ``odom`` (nav_msgs/Odometry, ``frame_id`` to
+``base_link``, REP-105) at ``publish_rate``, the bodies as ``~/markers`` and its state
+on ``/diagnostics``, and, when ``publish_clock`` is true (the default), is the clock
+source: ``/clock`` starts at 0 and advances by ``step`` of simulated time every
+``step / real_time_factor`` of wall time (at least 2 ms), so nodes run with
+``use_sim_time:=true`` go faster than real time.
+
+Idle. While no command is in force or pending (none received, or the last one timed
+out), the simulation timer runs every :data:`IDLE_WALL_PERIOD` of wall time instead,
+each tick advancing the clock by as much more simulated time: simulated time keeps
+its pace (``real_time_factor``) and configurations keep their rate, only ``/clock``
+comes in coarser steps. The first command received switches back at once. (In
+lock-step mode the timer never idles.)
 
 Timing model: the configuration published at clock time t is the state at
 t - ``measurement_delay`` and is stamped with that time. A command applies from its
@@ -35,9 +44,13 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import SetParametersResult
 from rosgraph_msgs.msg import Clock as ClockMsg
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.qos import DurabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from . import conversions, params
 from .core import ConfigurationError, validate_configuration
@@ -53,6 +66,13 @@ MAX_PENDING = 1000
 STAMP_TOLERANCE_NS = 2_000_000_000
 #: Largest number of integration events handled in one tick (bounded loop).
 MAX_EVENTS_PER_TICK = 10_000
+#: Wall period (s) of the simulation timer while idle (see the module docstring).
+IDLE_WALL_PERIOD = 0.05
+#: Wall periods (s) of the body markers while commands are in force, and while idle.
+MARKER_PERIOD = 0.1
+IDLE_MARKER_PERIOD = 1.0
+#: Wall period (s) of the simulator's diagnostics.
+DIAGNOSTICS_PERIOD = 1.0
 
 
 @dataclass(frozen=True)
@@ -110,9 +130,18 @@ class TrailerSimulatorNode(Node):
         self._pace_clock, self._pace_wall = self._clock_ns, time.monotonic()
         self._warned_stamp = False
         self._last_reject = ('', 0.0)
+        self._idle = False
+        self._last_markers = -math.inf
+        self._last_diagnostics = -math.inf
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._config_pub = self.create_publisher(JointState, 'configuration', qos)
+        self._odom_pub = self.create_publisher(Odometry, 'odom', qos)
+        self._markers_pub = self.create_publisher(
+            MarkerArray, '~/markers', QoSProfile(
+                depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
         self._clock_pub = self.create_publisher(
             ClockMsg, '/clock', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)) \
             if self._publish_clock else None
@@ -145,7 +174,16 @@ class TrailerSimulatorNode(Node):
             lockstep_ns=int(round(float(values['lockstep_period']) * 1e9)))
 
     def _wall_period(self) -> float:
-        return max(self._step_ns * 1e-9 / self._settings.real_time_factor, MIN_WALL_PERIOD)
+        period = max(self._step_ns * 1e-9 / self._settings.real_time_factor, MIN_WALL_PERIOD)
+        return max(period, IDLE_WALL_PERIOD) if self._idle else period
+
+    def _update_idle(self) -> None:
+        """Idle the timer while no command is in force or pending, else run it fast."""
+        idle = (self._publish_clock and self._settings.lockstep_ns <= 0
+                and self._command_timed_out and not self._pending)
+        if idle != self._idle:
+            self._idle = idle
+            self._timer.timer_period_ns = int(round(self._wall_period() * 1e9))
 
     def _advance_ns(self) -> int:
         return int(round(self._wall_period() * self._settings.real_time_factor * 1e9))
@@ -167,8 +205,9 @@ class TrailerSimulatorNode(Node):
             self._settings = self._settings_from(values)
             if 'initial_configuration' in names:
                 self._initial = np.array(values['initial_configuration'], dtype=float)
-            if 'real_time_factor' in names and self._publish_clock:
+            if names & {'real_time_factor', 'lockstep_period'} and self._publish_clock:
                 self._timer.timer_period_ns = int(round(self._wall_period() * 1e9))
+                self._update_idle()
         except Exception as exc:
             self.get_logger().error(f'applying parameters failed: {exc!r}')
 
@@ -216,6 +255,7 @@ class TrailerSimulatorNode(Node):
                 del self._pending[0]
             if self._settings.lockstep_ns > 0 and self._publish_clock:
                 self._step()  # lock-step: move on as soon as the command is here
+            self._update_idle()
         except Exception as exc:
             self.get_logger().error(f'cmd_vel callback failed: {exc!r}')
 
@@ -254,8 +294,31 @@ class TrailerSimulatorNode(Node):
     def _on_tick(self) -> None:
         try:
             self._step()
+            self._update_idle()
+            self._publish_periodic()
         except Exception as exc:
             self.get_logger().error(f'simulation tick failed: {exc!r}')
+
+    def _publish_periodic(self) -> None:
+        """Publish the body markers and the diagnostics when their wall period is up."""
+        now = time.monotonic()
+        if now - self._last_markers >= (IDLE_MARKER_PERIOD if self._idle else MARKER_PERIOD):
+            self._last_markers = now
+            self._markers_pub.publish(conversions.markers_for(
+                self._zeta, self._hitch, self._settings.frame_id, self._t_ns))
+        if now - self._last_diagnostics >= DIAGNOSTICS_PERIOD:
+            self._last_diagnostics = now
+            name = self.get_fully_qualified_name()
+            v1, v2 = (0.0, 0.0) if self._command_timed_out else self._command
+            self._diagnostics_pub.publish(conversions.diagnostic_array(
+                f'{name}: simulation', 'idle' if self._command_timed_out else 'commanded',
+                self._clock_ns, {
+                    'simulated_time': self._t_ns * 1e-9,
+                    'clock': '/clock' if self._publish_clock else 'node clock',
+                    'real_time_factor': self._settings.real_time_factor,
+                    'command_yaw_rate': float(v1), 'command_speed': float(v2),
+                    'late_commands': self._late_commands, 'trailers': self._n,
+                }, hardware_id=name))
 
     def _step(self) -> None:
         """Advance the clock (when it is ours) and the state; publish what is due."""
@@ -342,11 +405,15 @@ class TrailerSimulatorNode(Node):
         self.get_logger().error('simulation tick hit its event bound; state may lag')
 
     def _publish_configuration(self, settings: _Settings) -> None:
+        """Publish the configuration and the car's odometry (same state and stamp)."""
         zeta = self._zeta
         if settings.noise > 0.0:
             zeta = zeta + settings.noise * self._rng.standard_normal(zeta.shape)
         self._config_pub.publish(conversions.joint_state_from_configuration(
             zeta, self._t_ns, settings.frame_id))
+        v1, v2 = (0.0, 0.0) if self._command_timed_out else self._command
+        self._odom_pub.publish(conversions.odometry_from_configuration(
+            zeta, v1, v2, self._t_ns, settings.frame_id, self._hitch))
 
     # ------------------------------------------------------------------- queries
     @property
@@ -358,6 +425,11 @@ class TrailerSimulatorNode(Node):
     def simulated_time(self) -> float:
         """Simulated time of the state in s."""
         return self._t_ns * 1e-9
+
+    @property
+    def idle(self) -> bool:
+        """Whether the simulation timer is idling (no command in force or pending)."""
+        return self._idle
 
     @property
     def late_commands(self) -> int:
