@@ -1,9 +1,10 @@
-"""Render the README's interface tables from msg_schemas/interfaces.json.
+"""Render the interface tables of README.md and docs/ros.md from msg_schemas/interfaces.json.
 
 Usage: ``python scripts/render_interfaces.py`` prints the tables; ``--write`` replaces
-the block between the README markers ``<!-- interfaces:begin -->`` and
-``<!-- interfaces:end -->``. test/test_readme.py fails when the README block differs
-from what this script renders, so code, msg_schemas/ and the README cannot drift.
+the block between the markers ``<!-- interfaces:begin -->`` and
+``<!-- interfaces:end -->`` in each of :data:`DOCUMENTS`. test/test_readme.py and
+test/test_schemas.py fail when a block differs from what this script renders, so code,
+msg_schemas/ and the documents cannot drift.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import sys
 
 ROOT = Path(__file__).resolve().parent.parent
 BEGIN = '<!-- interfaces:begin -->'
+#: The documents holding the generated block.
+DOCUMENTS = ('README.md', 'docs/ros.md')
 END = '<!-- interfaces:end -->'
 
 
@@ -78,13 +81,15 @@ def main(argv: list[str]) -> int:
     """Print or write the tables."""
     block = rendered_block()
     if '--write' in argv:
-        path = ROOT / 'README.md'
-        text = path.read_text()
-        old = readme_block(text)
-        if not old:
-            print('README.md has no interfaces markers', file=sys.stderr)
-            return 1
-        path.write_text(text.replace(old, block))
+        for name in DOCUMENTS:
+            path = ROOT / name
+            text = path.read_text()
+            old = readme_block(text)
+            if not old:
+                print(f'{name} has no interfaces markers', file=sys.stderr)
+                return 1
+            if old != block:
+                path.write_text(text.replace(old, block))
     else:
         print(block)
     return 0

@@ -175,6 +175,7 @@ def test_cancel_while_planning_as_processes_nothing_moves(harness, processes):
     assert wait_until(lambda: _values(status).get('phase') == 'planning for ~/plan', 10)
     time.sleep(0.5)
     assert not pending.done(), pending.result()
+    before = len(commands)
     cancel = harness.trigger(f'{ns}/trailer_planner/cancel', timeout=10)
     after = len(commands)
     assert cancel.success
@@ -186,9 +187,9 @@ def test_cancel_while_planning_as_processes_nothing_moves(harness, processes):
     assert not pending.result().success and refused['error'] == 'Cancelled', refused
     # Long enough for the delayed plan to have been made and executed (10 x real time).
     time.sleep(6.0)
-    assert len(commands) > after or commands, 'no zero command after the cancel'
-    moving = [c for c in commands[after:] if c.twist.linear.x or c.twist.angular.z]
-    assert moving == [], f'{len(moving)} moving commands after the cancel answer'
+    assert len(commands) > before, 'no zero command after the cancel'
+    moving = [c for c in commands if c.twist.linear.x or c.twist.angular.z]
+    assert moving == [], f'{len(moving)} moving commands (none before the cancel answer)'
     assert _values(status).get('state') == 'idle'
     # The node still plans and moves on the next request (so the count above could fail).
     again = harness.trigger(f'{ns}/trailer_planner/plan', timeout=90)

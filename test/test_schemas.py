@@ -213,3 +213,15 @@ def test_params_yaml_names_every_parameter():
         for name, value in values.items():
             if name in listed and listed[name]['type'] == 'double':
                 assert isinstance(value, float), f'{name}: write {value} as a float'
+
+
+def test_ros_doc_tables_are_the_rendered_ones():
+    """docs/ros.md carries the same generated interface tables as the README."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location('render_interfaces',
+                                                  ROOT / 'scripts' / 'render_interfaces.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    text = (ROOT / 'docs' / 'ros.md').read_text(encoding='utf-8')
+    assert module.readme_block(text) == module.rendered_block(), \
+        'run python scripts/render_interfaces.py --write'

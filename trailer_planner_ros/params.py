@@ -185,7 +185,7 @@ SIMULATOR_PARAMETERS: tuple = (
               read_only=True),
     ParamSpec('step', 'double', 0.001,
               'simulated time between /clock messages (stretched so that the wall period is '
-              'at least 1 ms)', 's', 1e-4, 0.1, read_only=True),
+              'at least 2 ms; while idle, 50 ms)', 's', 1e-4, 0.1, read_only=True),
     ParamSpec('measurement_delay', 'double', 0.05,
               'age of a published configuration: the one published at time t is the state '
               'at t - measurement_delay (its header stamp); stamped commands arriving '
