@@ -1,0 +1,119 @@
+"""Tests of the local planner next to the singular locus (core.local)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from trailer_planner_ros.core import ConfigurationError, Segment, execute
+from trailer_planner_ros.core.local import (is_local_case, local_frames, plan_local,
+                                            rotate)
+from trailer_planner_ros.core.model import velocity
+from trailer_planner_ros.core.plan import Plan
+from trailer_planner_ros.core.planner import GOAL_TOLERANCE, configuration_error, select_chart
+from trailer_planner_ros.core.timing import time_scaling
+
+
+def local_case(n, seed):
+    """Return a seeded local case (as bench/bench_local.py draws them), start on the locus."""
+    rng = np.random.default_rng([seed, n])
+    while True:
+        start = np.zeros(n + 3)
+        start[2] = rng.uniform(-0.5, 0.5)
+        hitch = rng.uniform(-0.6, 0.6, n)
+        hitch[rng.integers(n)] = rng.choice([-1.0, 1.0]) * math.pi / 2
+        start[3:] = start[2] + np.cumsum(hitch)
+        goal = start + rng.choice([-1.0, 1.0], n + 3) * rng.uniform(0.1, 0.3, n + 3)
+        if select_chart(start, goal) is not None:
+            return start, goal
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_rotation_is_invertible_and_commutes_with_the_equations(seed):
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(-1.0, 1.0, 6)
+    angle = float(rng.uniform(-3.0, 3.0))
+    assert rotate(rotate(z, angle), -angle) == pytest.approx(z, abs=1e-15)
+    # ζ' of the turned configuration is the turned ζ' (the same commands).
+    v1, v2 = 0.7, -1.3
+    turned = velocity(rotate(z, angle), v1, v2)
+    plain = velocity(z, v1, v2)
+    c, s = math.cos(angle), math.sin(angle)
+    assert turned[:2] == pytest.approx([c * plain[0] - s * plain[1],
+                                        s * plain[0] + c * plain[1]], abs=1e-14)
+    assert turned[2:] == pytest.approx(plain[2:], abs=1e-14)
+
+
+def test_local_cases_are_recognised():
+    start, goal = local_case(3, 0)
+    assert is_local_case(start, goal)
+    far = goal.copy()
+    far[0] += 2.0
+    assert not is_local_case(start, far)
+    off = start.copy()
+    off[3:] += 0.1 * np.arange(1, 4)  # no hitch on the locus any more
+    assert not is_local_case(off, goal)
+    assert not is_local_case(start, goal[:-1])
+
+
+def test_frames_start_with_the_plain_one_and_are_distinct():
+    start, goal = local_case(4, 1)
+    frames = local_frames(start, goal)
+    assert frames[0] == 0.0 and 2 <= len(frames) <= 6
+    gaps = [abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+            for i, a in enumerate(frames) for b in frames[:i]]
+    assert min(gaps) > 1e-3
+    assert local_frames(start, goal, 2) == frames[:2]
+    # The mean heading of the last trailer is 0 in the second frame.
+    turned = rotate(np.stack([start, goal]), frames[1])
+    assert math.atan2(np.sum(np.sin(turned[:, 2])), np.sum(np.cos(turned[:, 2]))) \
+        == pytest.approx(0.0, abs=1e-12)
+
+
+def _as_plan(result, start, goal):
+    a, b = rotate(start, result.rotation), rotate(goal, result.rotation)
+    durations, effort, warps = time_scaling(result.pieces, 1.0, 1.0, None, None, warp=True)
+    segments, t = [], 0.0
+    for piece, duration, warp in zip(result.pieces, durations, warps):
+        segments.append(Segment(piece.chart, piece.trajectory, t, duration, 1.0,
+                                piece.reason, piece.method, (0.0, 0.0), warp))
+        t += duration
+    return Plan(start.size - 3, 'gentle', 1.0, a, b, tuple(segments), (), effort, 1.0, 0.0,
+                0.0, 0.0, 'local', 1.0)
+
+
+@pytest.mark.parametrize('n', [1, 2])
+def test_plan_local_reaches_the_goal_exactly_in_its_frame(n):
+    start, goal = local_case(n, 3)
+    stages = []
+    result = plan_local(start, goal, check=stages.append)
+    assert result is not None
+    assert 1 <= len(result.pieces) <= 3
+    assert stages == ['local frame'] * len(local_frames(start, goal))
+    assert len(result.tried) == len(stages)
+    planned = _as_plan(result, start, goal)
+    end = planned.segments[-1].configuration(np.array(planned.duration))
+    assert configuration_error(end, planned.goal) <= GOAL_TOLERANCE
+    assert configuration_error(execute(planned).final, planned.goal) <= 1e-8
+    assert planned.effort == pytest.approx(result.effort, rel=1e-12)
+    # The plain frame is among those tried: the choice costs no more than it.
+    plain = plan_local(start, goal, frames=1)
+    assert plain is not None and plain.rotation == 0.0
+    assert result.effort <= plain.effort
+
+
+def test_plan_local_stops_where_the_check_raises():
+    start, goal = local_case(1, 0)
+
+    def check(stage):
+        raise RuntimeError(stage)
+
+    with pytest.raises(RuntimeError, match='local frame'):
+        plan_local(start, goal, check=check)
+
+
+def test_plan_local_validates_its_configurations():
+    with pytest.raises(ConfigurationError, match='two finite configurations'):
+        plan_local(np.zeros(4), np.array([0.0, 0.0, 0.0, math.nan]))
+    with pytest.raises(ConfigurationError, match='two finite configurations'):
+        plan_local(np.zeros(4), np.zeros(5))
