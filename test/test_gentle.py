@@ -1,12 +1,11 @@
 """Tests of gentle plans: exactness, effort, fallbacks and bounded loops."""
 
 import math
-import time
 
 import numpy as np
 import pytest
 
-from trailer_planner_ros.core import plan, search_clock
+from trailer_planner_ros.core import PlanningTimeout, clock, plan
 from trailer_planner_ros.core.gentle import (GentleProblem, gentle_controls, minimise_effort,
                                              neutral_seeds)
 from trailer_planner_ros.core.planner import select_chart
@@ -106,7 +105,7 @@ def test_random_cases_exact_and_never_worse_than_minimal():
             minimal = [s.controls for s in solve_minimal(chart.pattern.singular, p, q)]
         except Exception:     # abnormal or unreachable: gentle runs without fallbacks
             minimal = []
-        result = gentle_controls(chart, p, q, minimal, deadline=search_clock() + 5.0)
+        result = gentle_controls(chart, p, q, minimal)
         if result is None:
             assert not minimal
             continue
@@ -133,21 +132,28 @@ def test_minimise_effort_honours_max_iterations():
     assert endpoint_error(chart, p, q, result.controls) <= 1e-12
 
 
-def test_past_deadline_falls_back_to_minimal_at_once():
+def test_without_steps_or_seeds_the_best_minimal_solution_is_kept():
     chart, p, q, minimal = segment_problem(*FIGURE_1)
-    started = time.perf_counter()
-    result = gentle_controls(chart, p, q, minimal, deadline=search_clock() - 1.0)
-    elapsed = time.perf_counter() - started
+    result = gentle_controls(chart, p, q, minimal, max_iterations=0, generic_seeds=0)
     assert result is not None and result.iterations == 0
-    assert elapsed < 0.5
     best = min(minimal_effort(chart, p, m) for m in minimal)
     assert result.effort == pytest.approx(best, rel=1e-5)
     assert endpoint_error(chart, p, q, result.controls) <= 1e-12
 
 
-def test_past_deadline_without_minimal_returns_none():
+def test_without_steps_seeds_or_minimal_solutions_there_is_no_plan():
     chart, p, q, _ = segment_problem(*FIGURE_2)
-    assert gentle_controls(chart, p, q, [], deadline=search_clock() - 1.0) is None
+    assert gentle_controls(chart, p, q, [], max_iterations=0, generic_seeds=0) is None
+
+
+def test_an_exhausted_safety_net_stops_the_search(monkeypatch):
+    chart, p, q, minimal = segment_problem(*FIGURE_1)
+    now = [0.0]
+    monkeypatch.setattr(clock, 'wall_time', lambda: now[0])
+    with clock.safety_net(1.0):
+        now[0] = 2.0
+        with pytest.raises(PlanningTimeout, match='gentle optimiser'):
+            gentle_controls(chart, p, q, minimal)
 
 
 def test_without_minimal_solutions_gentle_still_exact():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from trailer_planner_ros.core import (Chart, ChartDomainError, ConfigurationError,
-                                      UnreachableError, execute, plan)
+                                      PlanningTimeout, UnreachableError, execute, plan)
 from trailer_planner_ros.core.planner import configuration_error, select_chart
 from trailer_planner_ros.core.plan import Plan
 from trailer_planner_ros.core.quadrature import kr_trajectory
@@ -123,7 +123,7 @@ def test_chains_of_charts(name, mode):
     assert select_chart(start, goal) is None or 'hitch' in name
     # The gentle mode without the route: a gentle chain may give way to a cheaper route
     # (and then has the whole time limit); the minimal mode tries the route only after.
-    result = plan(start, goal, mode=mode, duration=1.0, time_limit=20.0,
+    result = plan(start, goal, mode=mode, duration=1.0,
                   route=mode == 'minimal')
     assert result.reason.startswith('chain of')
     assert len(result.segments) >= 2
@@ -254,11 +254,11 @@ def test_bad_inputs(kwargs, error, match):
         plan(start, goal, **args)
 
 
-def test_time_limit_bounds_the_search():
-    # A hard case with a tiny budget fails with a precise reason instead of hanging.
+def test_the_safety_net_aborts_the_search_with_a_clear_error():
+    # A hard case with a tiny time limit fails with the stage named instead of hanging.
     start = [0.0, 0.0, 0.0, -2.0, -2.0]
     goal = [0.5, 0.0, 0.0, 2.5, 2.5]
-    with pytest.raises(UnreachableError, match='time limit'):
+    with pytest.raises(PlanningTimeout, match='time limit of 0.001 s .* ran out during'):
         plan(start, goal, mode='gentle', duration=1.0, time_limit=1e-3)
 
 
@@ -433,12 +433,11 @@ def test_a_failed_chain_says_which_limit_stopped_it_and_why_its_spans_failed():
     with pytest.raises(UnreachableError) as caught:
         plan(start, goal, mode='minimal', duration=1.0, max_charts=2, route=False)
     text = str(caught.value)
-    assert text.startswith('goal not reached within the chain limit and the time limit '
-                           '(the chain limit stopped the search); 2 spans failed, the first '
-                           'because no single chart contains both start and goal; most '
-                           'often: 1 x ')
+    assert text.startswith('goal not reached within the chain limit (the most spans of a '
+                           'chain); 2 spans failed, the first because no single chart '
+                           'contains both start and goal; most often: 1 x ')
     # The span planned in a chart reports what its single segment and its splits did.
     assert re.search(r'\((\d+ via points|no via points \(numerical minimal solve\)) and '
                      r'\d+ meeting points tried, the first failing because [a-z]', text)
-    with pytest.raises(UnreachableError, match=r'the time limit stopped the search'):
+    with pytest.raises(PlanningTimeout, match=r'ran out during'):
         plan(start, goal, mode='minimal', duration=1.0, time_limit=1e-3, route=False)

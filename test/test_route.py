@@ -9,10 +9,10 @@ import time
 import numpy as np
 import pytest
 
-from trailer_planner_ros.core import (ConfigurationError, PlanningError, UnreachableError,
-                                      execute, plan)
+from trailer_planner_ros.core import (ConfigurationError, PlanningError, PlanningTimeout,
+                                      UnreachableError, execute, plan)
 from trailer_planner_ros.core import planner as planner_module
-from trailer_planner_ros.core.clock import search_clock
+from trailer_planner_ros.core.budget import DEFAULT_BUDGET
 from trailer_planner_ros.core.planner import configuration_error
 from trailer_planner_ros.core.route import (STEERING_GAIN, LineTracking, MeanHeading,
                                             car_position, drive_forward, forward_curvature,
@@ -182,9 +182,9 @@ _THREE = ([0.0, 0.0, 0.0, 1.7, 3.58, 3.07], [0.5, -0.3, 0.2, -1.05, 0.63, 1.76])
 def test_the_planner_reaches_the_goal_through_the_straightening_route(trailers, mode, index):
     start, goal = (np.array(v) for v in _THREE) if trailers == 3 else _benchmark_pair(
         trailers, index)
-    with pytest.raises(UnreachableError, match='the chain limit stopped the search'):
+    with pytest.raises(UnreachableError, match='goal not reached within the chain limit'):
         plan(start, goal, mode=mode, duration=1.0, max_charts=2, route=False)
-    result = plan(start, goal, mode=mode, duration=1.0, max_charts=2, time_limit=120.0)
+    result = plan(start, goal, mode=mode, duration=1.0, max_charts=2)
     assert result.reason.startswith('straightening route of ')
     assert len(result.segments) >= 10
     assert all(segment.reason for segment in result.segments)
@@ -314,13 +314,13 @@ def _stand_in_route(monkeypatch, factor, asked):
     ``factor`` None: the route fails; 'overflow': its path overflows. ``asked`` collects
     the reasons the route is asked with.
     """
-    def route(za, zb, mode, hitch_length, deadline, allow_fold, because):
+    def route(za, zb, mode, hitch_length, budget, allow_fold, because):
         asked.append(because)
         if factor is None:
             raise UnreachableError('the straightening route failed with steering gain 5: x')
         if factor == 'overflow':
             raise ConfigurationError('configuration has non-finite entries')
-        pieces = planner_module._plan_unit(za, zb, 'gentle', hitch_length, deadline, 8,
+        pieces = planner_module._plan_unit(za, zb, 'gentle', hitch_length, budget, 8,
                                            allow_fold)[0]
         for piece in pieces:
             peak_v1, peak_v2, effort = planner_module.unit_summaries(
@@ -396,13 +396,10 @@ def test_plan_refuses_a_route_flag_that_is_not_a_bool():
         plan([0, 0, 0, 0], [1, 0, 0, 0], duration=1.0, route='yes')
 
 
-def test_the_route_keeps_to_the_time_limit():
+def test_the_route_stops_at_its_safety_net():
     start, goal = (np.array(v) for v in _THREE)
     began = time.perf_counter()
-    with pytest.raises(UnreachableError, match='then the straightening route failed with '
-                       'steering gain 5: the time limit stopped the straightening route after '
-                       f'0 of its .*; {len(planner_module._ROUTE_GAINS) - 1} steering gains '
-                       'not tried \\(time limit\\)'):
+    with pytest.raises(PlanningTimeout, match='ran out during'):
         plan(start, goal, mode='minimal', duration=1.0, max_charts=2, time_limit=1e-3)
     assert time.perf_counter() - began < 5.0
 
@@ -419,9 +416,9 @@ def test_the_route_ends_at_a_goal_where_psi_is_steep(monkeypatch):
     monkeypatch.setattr(planner_module, '_PIECE_END_TOLERANCE', math.inf)
     monkeypatch.setattr(planner_module, '_ROUTE_END_TOLERANCE', math.inf)
     with pytest.raises(PlanningError, match='planned end configuration misses the goal by'):
-        plan(start, goal, mode='minimal', duration=1.0, max_charts=2, time_limit=60.0)
+        plan(start, goal, mode='minimal', duration=1.0, max_charts=2)
     monkeypatch.undo()
-    result = plan(start, goal, mode='minimal', duration=1.0, max_charts=2, time_limit=60.0)
+    result = plan(start, goal, mode='minimal', duration=1.0, max_charts=2)
     assert result.reason.startswith('straightening route of ')
     assert configuration_error(result.segments[-1].configuration(
         np.array(result.duration)), goal) <= 1e-9
@@ -540,7 +537,7 @@ def test_a_route_whose_two_middles_fail_names_both(monkeypatch):
     start, goal = (np.array(v) for v in _LONG_MIDDLE)
     _failing_tracked_middle(monkeypatch)
 
-    def no_gentle_middle(a, b, hitch_length, deadline, allow_fold, failures):
+    def no_gentle_middle(a, b, hitch_length, budget, allow_fold, failures):
         failures.append('stand-in failure of the gentle middle')
         return None
 
@@ -549,7 +546,7 @@ def test_a_route_whose_two_middles_fail_names_both(monkeypatch):
                        r'forward [0-9.]+ from the start, [0-9.]+ in the middle, [0-9.]+ from '
                        r'the goal\): stand-in failure of the tracked middle; the gentle middle '
                        r'failed too: stand-in failure of the gentle middle$'):
-        planner_module._plan_route(start, goal, 'gentle', 1.0, search_clock() + 60.0, False,
+        planner_module._plan_route(start, goal, 'gentle', 1.0, DEFAULT_BUDGET, False,
                                    'a test')
 
 
@@ -567,7 +564,7 @@ def test_a_gentle_middle_that_raises_leaves_the_tracked_middle(monkeypatch, erro
 
     monkeypatch.setattr(planner_module, '_plan_span', span)
     pieces, reason = planner_module._plan_route(start, goal, 'gentle', 1.0,
-                                                search_clock() + 60.0, False, 'a test')
+                                                DEFAULT_BUDGET, False, 'a test')
     assert re.search(r', [0-9.]+ in the middle, ', reason), reason
     assert 'gentle span' not in reason
     assert any('onto the line' in piece.reason for piece in pieces)

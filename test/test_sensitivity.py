@@ -75,7 +75,7 @@ CHAIN = ([0.2726649563906647, 0.46560908290914305, -0.9698687907468702, 0.336105
 
 def test_chain_whose_gains_multiply_reaches_its_goal_once_reanchored():
     start, goal = (np.array(v) for v in CHAIN)
-    result = plan(start, goal, duration=1.0, time_limit=20.0)
+    result = plan(start, goal, duration=1.0)
     assert len(result.segments) >= 2
     assert result.closed_loop_gain <= MAX_CLOSED_LOOP_GAIN
     product = closed_loop_gain([(s.chart, s.trajectory) for s in result.segments])
@@ -109,7 +109,7 @@ def test_plans_above_the_gain_bound_are_refused(monkeypatch):
     monkeypatch.setattr(planner_module, 'MAX_CLOSED_LOOP_GAIN', 1.0)
     with pytest.raises(UnreachableError, match=r'amplifies a perturbation by .*at most 1 is '
                                                r'accepted.* by more than 1e-12\)'):
-        plan(*FIGURE_1, duration=1.0, time_limit=5.0)
+        plan(*FIGURE_1, duration=1.0)
 
 
 # Pair 112 of the 500-pair benchmark (three trailers, a chain of three segments, effort
@@ -122,7 +122,7 @@ FAR_TRIAL_STAGES = ([-0.693611589795986, -0.7314551074342457, -0.858595926836341
 
 def test_trial_stages_outside_the_configuration_range_are_rejected_not_fatal():
     start, goal = (np.array(v) for v in FAR_TRIAL_STAGES)
-    result = plan(start, goal, duration=1.0, time_limit=20.0)
+    result = plan(start, goal, duration=1.0)
     final = execute(result).final
     assert np.max(np.abs(final - goal)) <= 1e-7
 
@@ -139,7 +139,7 @@ def test_reanchoring_accepts_the_fallback_tolerance_where_rounding_needs_it():
     from trailer_planner_ros.core.segment import REANCHOR_FALLBACK_TOLERANCE
     from trailer_planner_ros.core.solver import endpoint_residual
     start, goal = (np.array(v) for v in ROUNDING_ABOVE_TOLERANCE)
-    result = plan(start, goal, mode='minimal', duration=1.0, time_limit=20.0)
+    result = plan(start, goal, mode="minimal", duration=1.0)
     trajectory = execute(result)
     assert np.max(np.abs(trajectory.final - goal)) <= 1e-6
     # Every segment re-anchored at the state its predecessor reached ends where planned.

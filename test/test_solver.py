@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import itertools
 import re
-import time
 
 import numpy as np
 import pytest
 
 from trailer_planner_ros.core.errors import (ConfigurationError, PatternError, PlanningError,
-                                             UnreachableError)
+                                             PlanningTimeout, UnreachableError)
 from trailer_planner_ros.core.kumpera_ruiz import u2_coordinate
 from trailer_planner_ros.core.pattern import Pattern
 from trailer_planner_ros.core.quadrature import PolynomialControls, endpoint, kr_trajectory
@@ -121,7 +120,7 @@ def test_random_goals_every_solution_is_exact(flags):
     for _ in range(2):
         p, q = rng.normal(size=dim), rng.normal(size=dim)
         try:
-            sols = solve_minimal(flags, p, q, time_limit=0.1)
+            sols = solve_minimal(flags, p, q)
         except UnreachableError as exc:
             text = str(exc)
             if text.startswith(('precision', 'the linear end-point equations')):
@@ -156,7 +155,7 @@ def test_reachable_goals_are_solved(flags):
         # stalls at a relative residual of 4e-10. The solver must then refuse (never
         # return a plan above the 1e-12 tolerance), and only as such a near miss.
         try:
-            sols = solve_minimal(flags, p, q, seeds=64, time_limit=5.0, max_solutions=1)
+            sols = solve_minimal(flags, p, q, seeds=64, max_solutions=1)
         except UnreachableError as exc:
             best = re.search(r'best relative residual ([0-9.e+-]+) >', str(exc))
             assert flags == (False, True, False, True, True), str(exc)
@@ -201,28 +200,24 @@ def test_method_classification():
     assert all(minimal_structure(f).method == 'linear' for f in PATTERNS if not any(f))
 
 
-def test_iteration_and_time_limits():
-    """max_iterations and time_limit bound the numerical solve."""
+def test_iteration_limits_bound_the_solve_and_the_time_limit_only_aborts_it():
+    """max_iterations and seeds bound the numerical solve; time_limit is a safety net."""
     rng = np.random.default_rng(5)
     flags = (True, True, True)
     p = rng.normal(size=6)
     q, _ = reachable_goal(flags, p, rng)
     assert solve_minimal(flags, p, q)              # solvable with the defaults ...
-    start = time.perf_counter()
     with pytest.raises(UnreachableError, match='numerical solve failed.*within 1 iterations'):
         solve_minimal(flags, p, q, max_iterations=1)
-    assert time.perf_counter() - start < 1.0
-    start = time.perf_counter()
-    with pytest.raises(UnreachableError, match='numerical solve failed.*time limit reached'):
-        solve_minimal(flags, p, q, time_limit=1e-5)
-    assert time.perf_counter() - start < 0.5
-    # A hopeless goal (no real solution) stops within the time budget.
+    with pytest.raises(UnreachableError, match=r'no Newton start of 2/2'):
+        solve_minimal(flags, p, q, max_iterations=1, seeds=2)
+    # A hopeless goal (no real solution) with a huge budget: the safety net aborts it.
     hopeless = np.random.default_rng(1)
     p5, q5 = hopeless.normal(size=8), hopeless.normal(size=8)
-    start = time.perf_counter()
-    with pytest.raises(UnreachableError, match='numerical solve failed'):
-        solve_minimal((True,) * 5, p5, q5, time_limit=0.05, seeds=1000, max_iterations=1000)
-    assert time.perf_counter() - start < 0.5
+    with pytest.raises(PlanningTimeout, match='minimal solve'):
+        solve_minimal((True,) * 5, p5, q5, time_limit=0.05, seeds=10**6, max_iterations=1000)
+    with pytest.raises(PlanningTimeout):
+        meeting_points((True,) * 5, p5, q5, time_limit=1e-6, attempts=10**6)
 
 
 def test_bad_inputs():
@@ -349,12 +344,12 @@ def test_meeting_points_reach_what_one_segment_cannot(flags):
         if case == 0:
             q[u2_coordinate(flags)] = p[u2_coordinate(flags)]   # abnormal: b0 = 0
         try:
-            solve_minimal(flags, p, q, time_limit=0.2)
+            solve_minimal(flags, p, q)
             continue
         except UnreachableError as exc:
             assert re.search('abnormal|discriminant|numerical solve failed', str(exc))
         refused += 1
-        meetings = meeting_points(flags, p, q, count=2, time_limit=5.0)
+        meetings = meeting_points(flags, p, q, count=2)
         split += bool(meetings)
         for meeting in meetings:
             w = meeting.point
@@ -362,7 +357,7 @@ def test_meeting_points_reach_what_one_segment_cannot(flags):
                 assert controls.degrees == (len(flags) + 1, 0) and controls.u2[0] != 0.0
                 assert endpoint_residual(flags, a, b, controls) <= 1e-12
             assert meeting.residual <= 1e-12
-            half = solve_minimal(flags, p, w, seeds=64, time_limit=5.0, max_solutions=1)
+            half = solve_minimal(flags, p, w, seeds=64, max_solutions=1)
             assert half[0].residual <= 1e-12
     assert refused >= 2 and split >= 0.5 * refused, (split, refused)
 
@@ -402,12 +397,12 @@ def test_iter_meeting_points_searches_only_as_far_as_it_is_asked(monkeypatch):
         return original(*args, **kwargs)
 
     monkeypatch.setattr(solver_module, '_levenberg_marquardt', counted)
-    every = meeting_points(RS, p, q, count=3, time_limit=30.0)
+    every = meeting_points(RS, p, q, count=3)
     whole = calls[0]
     assert len(every) >= 2
     calls[0] = 0
     before = np.geterr()
-    search = iter_meeting_points(RS, p, q, count=3, time_limit=30.0)
+    search = iter_meeting_points(RS, p, q, count=3)
     assert calls[0] == 0
     first = next(search)
     assert np.geterr() == before

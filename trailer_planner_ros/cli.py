@@ -1,11 +1,13 @@
 """Command-line planner ``trailer-plan``: plan, summarise, export and plot one motion.
 
-Usage (issue 3, item 8)::
+Usage::
 
     trailer-plan --trailers N --start Z0... --goal ZT...
                  [--duration T | --max-speed V --max-yaw-rate W] [--hitch-length L]
-                 [--mode gentle|minimal] [--rate HZ] [--json] [--plot FILE.png]
-                 [--closed-loop] [--time-limit S] [--title TEXT]
+                 [--mode gentle|minimal] [--budget default|quick|thorough]
+                 [--rate HZ] [--json] [--plot FILE.png] [--closed-loop]
+                 [--time-limit S] [--title TEXT]
+    trailer-plan --clear-cache
 
 Configurations are ``x y theta_0 .. theta_n`` (m, rad; θ0 the last trailer, θn the
 car). Every value may be a number or a small arithmetic expression such as ``pi/4``,
@@ -19,7 +21,10 @@ measured around the call in this process, and the plan sampled at ``--rate`` Hz
 equations with the closed-loop commands (paper §5, step iv; segment by segment,
 re-anchored, :func:`.core.execute`) and reports the final error.
 ``--duration`` may be combined with the two limits; the planner then checks that the
-duration respects them.
+duration respects them. The search budget and the time limit (a safety net, see
+:mod:`.core.clock`) default to those of the Python API and the node, so the same
+request gives the same plan everywhere. ``--clear-cache`` removes the disk cache of
+compiled chart formulas (:mod:`.core.chart_cache`) and exits.
 
 Exit status: 0 on success, 2 on any error (bad arguments, wrong number of values,
 non-finite values, unreachable goal, planning failure, unwritable plot), with exactly
@@ -40,8 +45,8 @@ from typing import Callable, Iterable, NoReturn, Sequence
 import numpy as np
 
 from trailer_planner_ros import __version__
-from trailer_planner_ros.core import (MODES, Plan, TrailerPlannerError, execute,
-                                      plan as make_plan)
+from trailer_planner_ros.core import (BUDGETS, MODES, TIME_LIMIT, Plan, TrailerPlannerError,
+                                      clear_chart_cache, execute, plan as make_plan)
 
 __all__ = ['main', 'parse_value', 'build_parser', 'CliError']
 
@@ -262,8 +267,12 @@ def build_parser() -> argparse.ArgumentParser:
                              'minimal polynomial plan')
     parser.add_argument('--rate', type=_number_type('sample rate'), default=100.0,
                         metavar='HZ', help='sample rate of the --json samples (default 100)')
-    parser.add_argument('--time-limit', type=_number_type('time limit'), default=2.0,
-                        metavar='S', help='wall-time budget of the planner in s (default 2)')
+    parser.add_argument('--budget', choices=sorted(BUDGETS), default='default',
+                        help='search budget in counted work (default: default, as the '
+                             'Python API and the node)')
+    parser.add_argument('--time-limit', type=_number_type('time limit'), default=TIME_LIMIT,
+                        metavar='S', help='safety net: abort planning after S s of wall time '
+                                          f'(default {TIME_LIMIT:g}); never changes the plan')
     parser.add_argument('--json', action='store_true',
                         help='print one JSON object (summary and samples) instead of text')
     parser.add_argument('--plot', metavar='FILE.png',
@@ -273,7 +282,23 @@ def build_parser() -> argparse.ArgumentParser:
                         help='re-simulate the plan in closed loop on the true equations '
                              f'(rtol {CLOSED_LOOP_TOLERANCE:g}) and report the final error')
     parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
+    parser.add_argument('--clear-cache', action=_ClearCache,
+                        help='remove the disk cache of compiled chart formulas and exit')
     return parser
+
+
+class _ClearCache(argparse.Action):
+    """``--clear-cache``: remove the disk cache of chart formulas, say so, and exit."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help=kwargs.get('help'))  # type: ignore[arg-type]
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        removed = clear_chart_cache()
+        sys.stdout.write(f'removed {removed} cached chart file{"s" if removed != 1 else ""}\n')
+        parser.exit(0)
 
 
 def _protect_negative_values(argv: Sequence[str], parser: argparse.ArgumentParser
@@ -436,7 +461,7 @@ def run(argv: Sequence[str]) -> int:
     result = make_plan(args.start, args.goal, trailers=args.trailers, mode=args.mode,
                        duration=args.duration, max_speed=args.max_speed,
                        max_yaw_rate=args.max_yaw_rate, hitch_length=args.hitch_length,
-                       time_limit=args.time_limit)
+                       time_limit=args.time_limit, budget=args.budget)
     planning_time = time.perf_counter() - started
 
     # Optional closed-loop check and figure, before anything is printed, so that a

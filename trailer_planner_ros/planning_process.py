@@ -37,17 +37,13 @@ import threading
 import time
 from typing import Any, BinaryIO, Callable, Optional
 
-from .core.clock import COMPILE_ALLOWANCE
-
 __all__ = ['PlanningProcess', 'PlanningProcessError', 'PlanningAborted', 'GRACE',
            'WORKER_ENVIRONMENT', 'ABORT_TIMEOUT', 'DELAY_VARIABLE']
 
 #: Seconds a call may overrun its time limit before the worker is ended: the plan's
-#: summary after the search (seconds for a route plan of tens of segments), and the
-#: one-time compilation of chart formulas, which the planner's time limit does not count
-#: up to COMPILE_ALLOWANCE s per call (core/clock.py; a fresh worker planning for five
-#: trailers may compile for about a minute, 1 s per chart pattern it meets).
-GRACE = 30.0 + COMPILE_ALLOWANCE
+#: summary after the search (seconds for a route plan of tens of segments). The planner
+#: itself stops at its time limit (a safety net, core/clock.py) with PlanningTimeout.
+GRACE = 30.0
 #: Seconds the worker gets to start and import the core.
 START_TIMEOUT = 60.0
 #: Environment variables the worker gets unless the caller's environment sets them: one

@@ -3,28 +3,30 @@
 Nothing in this package imports rclpy or a message package.
 """
 
-from .clock import compile_seconds, search_clock
+from .budget import BUDGETS, DEFAULT_BUDGET, SearchBudget
+from .chart_cache import clear_chart_cache
 from .chart import (Chart, ChartFunctions, JointMargin, chart_functions, compile_charts,
                     universal_configuration)
 from .execution import execute
 from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
-                     TrailerPlannerError, UnreachableError)
+                     PlanningTimeout, TrailerPlannerError, UnreachableError)
 from .model import Trajectory, simulate, simulate_commands, vector_fields, velocity
 from .pattern import Pattern, SINGULAR_TOLERANCE, validate_configuration
 from .plan import Crossing, Plan, Samples
-from .planner import GOAL_TOLERANCE, MAX_CLOSED_LOOP_GAIN, MODES, plan, select_chart
+from .planner import GOAL_TOLERANCE, MAX_CLOSED_LOOP_GAIN, MODES, TIME_LIMIT, plan, select_chart
 from .segment import Segment
 from .sensitivity import closed_loop_gain, segment_sensitivity
 from .warp import TimeWarp
 
 __all__ = [
-    'compile_seconds', 'search_clock',
+    'BUDGETS', 'DEFAULT_BUDGET', 'SearchBudget', 'clear_chart_cache',
     'Chart', 'ChartFunctions', 'JointMargin', 'chart_functions', 'compile_charts',
     'universal_configuration',
     'ChartDomainError', 'ConfigurationError', 'PatternError', 'PlanningError',
-    'TrailerPlannerError', 'UnreachableError',
+    'PlanningTimeout', 'TrailerPlannerError', 'UnreachableError',
     'execute', 'Trajectory', 'simulate', 'simulate_commands', 'vector_fields', 'velocity',
     'Pattern', 'SINGULAR_TOLERANCE', 'validate_configuration',
-    'Crossing', 'Plan', 'Samples', 'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN', 'MODES', 'plan',
+    'Crossing', 'Plan', 'Samples', 'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN', 'MODES',
+    'TIME_LIMIT', 'plan',
     'select_chart', 'Segment', 'closed_loop_gain', 'segment_sensitivity', 'TimeWarp',
 ]

@@ -47,15 +47,14 @@ from dataclasses import dataclass, field
 import functools
 import itertools
 import math
-import time
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .clock import compile_seconds, compiling
+from . import chart_cache, clock
 from .errors import ChartDomainError, ConfigurationError, PatternError
-from .expr import Derivation, Graph, compile_graph, compile_source, emit_assignments, reachable
+from .expr import Derivation, Graph, emit_assignments, graph_source, reachable
 from .kumpera_ruiz import kr_fields, normalize_singular
 from .pattern import (MAX_MAGNITUDE, MAX_TRAILERS, Pattern, all_finite, float_array,
                       validate_configuration)
@@ -99,7 +98,8 @@ class ChartFunctions:
     core_size : int
         Number of generated assignments of the main evaluation function.
     construction_time : float
-        Seconds spent building and compiling (the first use of the pattern).
+        Seconds spent building and compiling, or loading from the disk cache
+        (:mod:`.chart_cache`), on the first use of the pattern in this process.
     """
 
     pattern: Pattern
@@ -108,8 +108,8 @@ class ChartFunctions:
     construction_time: float
     _core: object = field(repr=False)
     _psi: object = field(repr=False)
-    _graph: Graph = field(repr=False)
-    _outputs: tuple = field(repr=False)
+    _graph: Graph | None = field(repr=False)
+    _outputs: tuple | None = field(repr=False)
     _lazy: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -128,36 +128,59 @@ class ChartFunctions:
     def psi_levels(self) -> Callable[..., tuple]:
         """Return the compiled ψ that also returns the feedback levels and atoms (lazily).
 
-        See :func:`_compile_psi` (``with_levels``) for the layout of its result.
+        See :func:`_psi_source` (``with_levels``) for the layout of its result.
         """
-        if 'psi_levels' not in self._lazy:
+        def generate() -> str:
+            graph, outputs = self._graph_and_outputs()
             n = self.trailers
-            flat = self._outputs[n + 1:]
+            flat = outputs[n + 1:]
             levels = [tuple(flat[3 * i:3 * i + 3]) for i in range(n + 1)]
-            with compiling():
-                self._lazy['psi_levels'] = _compile_psi(self._graph, self.pattern, levels,
-                                                        with_levels=True)
-        return self._lazy['psi_levels']
+            return _psi_source(graph, self.pattern, levels, with_levels=True)
+        return self._lazy_function('psi_levels', 'psi', generate)
 
-    def theta_derivatives(self) -> object:
+    def theta_derivatives(self) -> Callable[..., tuple]:
         """Return the compiled ∂/∂θ_j, j = 0..n, of x3..x_{n+3} and of ν_n, η_n, μ_n (lazily).
 
         Returns a function of the atoms giving a flat tuple, row-major over the
         n + 1 + 3 functions and the n + 1 angles.
         """
-        if 'theta_derivatives' not in self._lazy:
-            with compiling():
-                self._lazy['theta_derivatives'] = self._compile_theta_derivatives()
-        return self._lazy['theta_derivatives']
+        def generate() -> str:
+            graph, all_outputs = self._graph_and_outputs()
+            n = self.trailers
+            xs = all_outputs[:n + 1]
+            feedback = all_outputs[-3:]
+            partial = [_partial_theta(graph, n, j) for j in range(n + 1)]
+            outputs = [partial[j](f) for f in list(xs) + list(feedback) for j in range(n + 1)]
+            return graph_source(graph, _atom_names(n), outputs, name='theta_derivatives')[0]
+        return self._lazy_function('theta_derivatives', 'theta_derivatives', generate)
 
-    def _compile_theta_derivatives(self) -> object:
-        graph = self._graph
-        n = self.trailers
-        xs = self._outputs[:n + 1]
-        feedback = self._outputs[-3:]
-        partial = [_partial_theta(graph, n, j) for j in range(n + 1)]
-        outputs = [partial[j](f) for f in list(xs) + list(feedback) for j in range(n + 1)]
-        return compile_graph(graph, _atom_names(n), outputs, name='theta_derivatives').function
+    def _graph_and_outputs(self) -> tuple[Graph, tuple]:
+        """Return the expression graph and φ's outputs, built now if loaded from disk."""
+        if self._graph is not None and self._outputs is not None:
+            return self._graph, self._outputs
+        if 'graph' not in self._lazy:
+            graph, outputs, _ = _chart_graph(self.pattern)
+            self._lazy['graph'] = (graph, outputs)
+        return self._lazy['graph']
+
+    def _lazy_function(self, kind: str, name: str, generate: Callable[[], str]
+                       ) -> Callable[..., tuple]:
+        """Return the function ``name`` of the lazily compiled ``kind``, disk cache first."""
+        if kind not in self._lazy:
+            key = str(self.pattern)
+            code = chart_cache.code_of(chart_cache.load(key, kind))
+            if code is None:
+                code = compile(generate(), f'<{name}>', 'exec')
+                chart_cache.store(key, kind, code)
+            self._lazy[kind] = _function(code, name)
+        return self._lazy[kind]
+
+
+def _function(code: Any, name: str) -> Callable[..., tuple]:
+    """Run generated module code and return its function ``name``."""
+    scope: dict = {}
+    exec(code, scope)  # noqa: S102 - code generated by this module
+    return scope[name]
 
 
 def _atom_names(n: int) -> list[str]:
@@ -229,12 +252,40 @@ def chart_functions(pattern: Pattern) -> ChartFunctions:
 
 @functools.lru_cache(maxsize=None)
 def _chart_functions(pattern: Pattern) -> ChartFunctions:
-    with compiling():  # one-time cost: not counted by the planner's search clock
-        return _build_chart_functions(pattern)
+    return _build_chart_functions(pattern)
 
 
 def _build_chart_functions(pattern: Pattern) -> ChartFunctions:
-    started = time.perf_counter()
+    """Load the pattern's compiled φ, feedback and ψ from the disk cache, or build them."""
+    started = clock.now()
+    key = str(pattern)
+    cached = chart_cache.load(key, 'core')
+    graph: Graph | None = None
+    outputs: tuple | None = None
+    if (isinstance(cached, tuple) and len(cached) == 4
+            and all(chart_cache.code_of(item) is not None for item in cached[:2])):
+        core_code, psi_code, graph_size, core_size = cached
+    else:
+        graph, outputs, levels = _chart_graph(pattern)
+        # Step 3: φ and all feedback levels in one function of the atoms.
+        source, core_size = graph_source(graph, _atom_names(pattern.trailers), outputs,
+                                         name='chart_core')
+        core_code = compile(source, '<chart_core>', 'exec')
+        # Step 4: the inverse chart ψ, interleaving the angle solves with the graph code.
+        psi_code = compile(_psi_source(graph, pattern, levels), '<psi>', 'exec')
+        graph_size = len(graph)
+        chart_cache.store(key, 'core', (core_code, psi_code, graph_size, core_size))
+    return ChartFunctions(pattern, graph_size, core_size, clock.now() - started,
+                          _function(core_code, 'chart_core'), _function(psi_code, 'psi'),
+                          graph, outputs)
+
+
+def _chart_graph(pattern: Pattern) -> tuple[Graph, tuple, list[tuple[int, int, int]]]:
+    """Build the expression graph of φ and the feedback (paper §3), steps 1–2.
+
+    Returns the graph, the outputs (x3..x_{n+3}, then ν_i, η_i, μ_i for i = 0..n) and
+    the feedback levels [(ν_i, η_i, μ_i)].
+    """
     n = pattern.trailers
     graph = Graph()
     for name in _atom_names(n):
@@ -269,15 +320,8 @@ def _build_chart_functions(pattern: Pattern) -> ChartFunctions:
         nu, eta, mu = nu_new, eta_new, mu_new
         levels.append((nu, eta, mu))
 
-    # Step 3: compile φ and all feedback levels in one function of the atoms.
     outputs = tuple(x) + tuple(node for level in levels for node in level)
-    core = compile_graph(graph, _atom_names(n), outputs, name='chart_core')
-
-    # Step 4: the inverse chart ψ, interleaving the angle solves with the graph code.
-    psi = _compile_psi(graph, pattern, levels)
-    elapsed = time.perf_counter() - started
-    return ChartFunctions(pattern, len(graph), core.size, elapsed, core.function, psi,
-                          graph, outputs)
+    return graph, outputs, levels
 
 
 #: The cache of :func:`chart_functions` (``cache_clear``, ``cache_info``).
@@ -285,9 +329,9 @@ chart_functions.cache_clear = _chart_functions.cache_clear  # type: ignore[attr-
 chart_functions.cache_info = _chart_functions.cache_info  # type: ignore[attr-defined]
 
 
-def _compile_psi(graph: Graph, pattern: Pattern, levels: list[tuple[int, int, int]],
-                 with_levels: bool = False) -> object:
-    """Generate ψ = φ⁻¹: θ0 from x3, then θ_i from x_{i+3} given θ0..θ_{i−1}.
+def _psi_source(graph: Graph, pattern: Pattern, levels: list[tuple[int, int, int]],
+                with_levels: bool = False) -> str:
+    """Generate the source of ψ = φ⁻¹: θ0 from x3, then θ_i from x_{i+3} given θ0..θ_{i−1}.
 
     Regular joint: tan(θ_i − θ_{i−1}) = (μ_{i−1} x_{i+3} − η_{i−1}) / ν_{i−1}.
     Singular joint: with β = arctan(η_{i−1}/ν_{i−1}) and ω = θ_i − θ_{i−1} + β,
@@ -341,7 +385,7 @@ def _compile_psi(graph: Graph, pattern: Pattern, levels: list[tuple[int, int, in
         lines.append(f'    return (x[0], x[1], {thetas}{extra})')
     else:
         lines.append(f'    return (x[1], x[0], {thetas}{extra})')
-    return compile_source('\n'.join(lines) + '\n', 'psi')
+    return '\n'.join(lines) + '\n'
 
 
 def _float_atoms(theta: Sequence[float]) -> list[float]:
@@ -984,10 +1028,10 @@ def compile_charts(trailers: int) -> float:
     """Compile, once per process, the formulas of every chart pattern of up to n trailers.
 
     A warm-up, like a trajectory optimiser's solver build: the planner compiles a
-    pattern's formulas on its first use (:mod:`.clock`), and chart selection scores
-    patterns joint by joint, so it meets patterns of fewer joints too. For n trailers
-    every pattern of 0..n joints is built, with ψ's feedback levels and the θ
-    derivatives of the n-joint ones (measured: 63 s for n = 5, 8.8 s for n = 4).
+    pattern's formulas on its first use in a process (or loads them from the disk
+    cache, :mod:`.chart_cache`), and chart selection scores patterns joint by joint, so
+    it meets patterns of fewer joints too. For n trailers every pattern of 0..n joints
+    is built, with ψ's feedback levels and the θ derivatives of the n-joint ones.
 
     Parameters
     ----------
@@ -997,7 +1041,7 @@ def compile_charts(trailers: int) -> float:
     Returns
     -------
     float
-        Wall time spent compiling in this call (s; 0 when everything was cached).
+        Wall time spent in this call (s; about 0 when everything was in memory).
 
     Raises
     ------
@@ -1008,7 +1052,7 @@ def compile_charts(trailers: int) -> float:
             or not 0 <= trailers <= MAX_TRAILERS:
         raise PatternError(f'trailers must be an integer from 0 to {MAX_TRAILERS}, got '
                            f'{trailers!r}')
-    before = compile_seconds()
+    before = clock.now()
     for joints in range(int(trailers) + 1):
         for branch in ('tan', 'cot'):
             for flags in itertools.product((False, True), repeat=joints):
@@ -1016,7 +1060,7 @@ def compile_charts(trailers: int) -> float:
                 if joints == trailers:
                     functions.psi_levels()
                     functions.theta_derivatives()
-    return compile_seconds() - before
+    return clock.now() - before
 
 
 def _joint_name(joint: int) -> str:

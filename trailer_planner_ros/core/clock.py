@@ -1,97 +1,95 @@
-"""The planner's search clock: wall time without the one-time compilation of chart formulas.
+"""The planner's only wall clock: a safety net that aborts a search, never steers it.
 
-A chart's formulas are generated and compiled the first time a pattern is used in a
-process (:func:`.chart.chart_functions`), and two more compiled functions the first time
-they are asked for: together about 1 s for each five-trailer pattern on a 2-core machine,
-and a search may meet dozens of patterns. That cost is paid once per process, like a
-trajectory optimiser's solver build, and says nothing about the search; a time limit
-that counted it would refuse, in a fresh process, goals that the same search reaches in
-a warm one. Every deadline of the planner and its solvers is therefore a value of
-:func:`search_clock`, which stops while formulas compile.
+Every search of the core is bounded by counted work (:mod:`.budget`): iterations,
+seeds, via points, spans. So the same request gives the same plan on any machine,
+under any load. The wall clock serves two purposes only, both here:
 
-The compilation time is counted for the whole process (a thread that compiles stops
-every thread's search clock; the planning node plans on one thread). Inside
-:func:`compile_allowance` (the planner's :func:`.planner.plan` uses
-:data:`COMPILE_ALLOWANCE`) at most the given number of seconds is left out, so that
-one call stays bounded in wall time however many patterns it meets; what it compiled
-stays cached for the next call.
+* the **safety net**: :func:`safety_net` opens a time limit for the calling thread and
+  :func:`check` raises :class:`.errors.PlanningTimeout`, naming the stage, once it has
+  run out. A check never returns a different answer: it returns, or the whole
+  planning call fails. Nested nets keep the earlier deadline of the two.
+* **reporting**: :func:`now` is the clock behind the planning time a plan reports and
+  the construction time of a chart's formulas.
+
+Tests replace :data:`wall_time` (for instance by a clock that runs 20 times slower)
+to show that no decision depends on it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 import time
-from typing import Iterator
+from typing import Callable, Iterator
 
-__all__ = ['COMPILE_ALLOWANCE', 'compile_allowance', 'compile_seconds', 'compiling',
-           'search_clock']
+from .errors import ConfigurationError, PlanningTimeout
 
-#: Most seconds of compilation one :func:`.planner.plan` call leaves out of its time
-#: limit (all 64 five-trailer patterns with their lazy functions compile in 63 s here).
-COMPILE_ALLOWANCE = 60.0
+__all__ = ['check', 'now', 'safety_net', 'time_left', 'wall_time']
 
-_lock = threading.Lock()
-_compiling = 0          # nesting depth of :func:`compiling` (only the outermost counts)
-_compile_seconds = 0.0  # total wall time spent compiling chart formulas in this process
-_compile_started = 0.0
-_allowance = threading.local()  # (compile_seconds at entry, seconds) of compile_allowance
+#: The clock read by :func:`now` (seconds, monotonic); replaceable in tests.
+wall_time: Callable[[], float] = time.perf_counter
+
+_net = threading.local()  # (deadline, seconds) of the innermost safety net, per thread
 
 
-def _now_and_compiled() -> tuple[float, float]:
-    """Return (perf_counter, compile seconds so far), read together under the lock."""
-    with _lock:
-        now = time.perf_counter()
-        running = now - _compile_started if _compiling else 0.0
-        return now, _compile_seconds + running
+def now() -> float:
+    """Return the wall clock (s, monotonic) that deadlines and reported times use."""
+    return wall_time()
 
 
 @contextlib.contextmanager
-def compiling() -> Iterator[None]:
-    """Context manager around a one-time compilation: its wall time is not searched."""
-    global _compiling, _compile_seconds, _compile_started
-    with _lock:
-        _compiling += 1
-        if _compiling == 1:
-            _compile_started = time.perf_counter()
+def safety_net(seconds: float | None, until: float | None = None) -> Iterator[None]:
+    """Give the calling thread a time limit of ``seconds`` from now (None: no new limit).
+
+    Inside the context :func:`check` raises :class:`.errors.PlanningTimeout` once the
+    limit, or the limit of an enclosing net if it ends earlier, has passed. ``until``
+    (a :func:`now` value) ends the net there instead, ``seconds`` still being the limit
+    named in the error: for a limit taken once and applied in several contexts (a
+    generator must not hold a net open across its ``yield``).
+
+    Raises
+    ------
+    ConfigurationError
+        ``seconds`` is not a positive number (inf is allowed: no limit).
+    """
+    previous = getattr(_net, 'value', None)
+    if seconds is None:
+        yield
+        return
+    try:
+        limit = float(seconds)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f'time_limit must be a positive number of seconds, got '
+                                 f'{seconds!r}') from None
+    if not limit > 0.0:
+        raise ConfigurationError(f'time_limit must be a positive number of seconds, got '
+                                 f'{seconds!r}')
+    deadline = now() + limit if until is None else float(until)
+    if previous is not None and previous[0] <= deadline:
+        deadline, limit = previous
+    _net.value = (deadline, limit)
     try:
         yield
     finally:
-        with _lock:
-            _compiling -= 1
-            if _compiling == 0:
-                _compile_seconds += time.perf_counter() - _compile_started
+        _net.value = previous
 
 
-@contextlib.contextmanager
-def compile_allowance(seconds: float) -> Iterator[None]:
-    """Leave at most ``seconds`` of compilation out of :func:`search_clock` (this thread).
+def check(stage: str) -> None:
+    """Raise :class:`.errors.PlanningTimeout` if the thread's safety net has run out.
 
-    Deadlines must be taken inside the context; nested contexts restore the outer one.
+    ``stage`` names what was running (it goes into the message). Without a net (outside
+    :func:`safety_net`) nothing is checked.
     """
-    previous = getattr(_allowance, 'value', None)
-    _allowance.value = (_now_and_compiled()[1], float(seconds))
-    try:
-        yield
-    finally:
-        _allowance.value = previous
+    net = getattr(_net, 'value', None)
+    if net is not None and math.isfinite(net[0]) and now() > net[0]:
+        raise PlanningTimeout(stage, net[1])
 
 
-def compile_seconds() -> float:
-    """Return the wall time (s) this process has spent compiling chart formulas so far."""
-    return _now_and_compiled()[1]
+def time_left() -> float:
+    """Return the seconds left before the thread's safety net runs out (inf without one).
 
-
-def search_clock() -> float:
-    """Return :func:`time.perf_counter` minus the compilation time left out (s).
-
-    Monotonic; it stands still while chart formulas compile (inside
-    :func:`compile_allowance`, until the allowance is used up). Deadlines of the
-    planner (``time_limit``) are measured on it.
+    For a caller that hands the limit on to another process; a search never reads it.
     """
-    now, compiled = _now_and_compiled()
-    allowance = getattr(_allowance, 'value', None)
-    if allowance is None:
-        return now - compiled
-    base, seconds = allowance
-    return now - base - min(compiled - base, seconds)
+    net = getattr(_net, 'value', None)
+    return math.inf if net is None else net[0] - now()

@@ -14,6 +14,7 @@ __all__ = [
     'ChartDomainError',
     'UnreachableError',
     'PlanningError',
+    'PlanningTimeout',
 ]
 
 
@@ -55,3 +56,29 @@ class UnreachableError(TrailerPlannerError):
 
 class PlanningError(TrailerPlannerError):
     """Planning failed for an internal numerical reason (reported, never hidden)."""
+
+
+class PlanningTimeout(TrailerPlannerError):
+    """The planning call's time limit (a safety net) ran out; no plan is returned.
+
+    The searches are bounded by counted work, so this means the machine is far slower
+    than the work needs, not that a worse plan was chosen. Never caught inside the core.
+
+    Attributes
+    ----------
+    stage : str
+        What was running when the limit ran out.
+    limit : float
+        The time limit in s.
+    """
+
+    def __init__(self, stage: str, limit: float) -> None:
+        super().__init__(f'the time limit of {limit:g} s (a safety net) ran out during '
+                         f'{stage}; planning stopped without a plan (raise time_limit, or '
+                         f'lower the search budget)')
+        self.stage = stage
+        self.limit = limit
+
+    def __reduce__(self) -> tuple:
+        """Pickle with the stage and limit (errors travel from the planning process)."""
+        return (type(self), (self.stage, self.limit))

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterable, Sequence
 
 __all__ = ['Graph', 'Derivation', 'compile_graph', 'compile_source', 'emit_assignments',
-           'reachable', 'CompiledFunction']
+           'graph_source', 'reachable', 'CompiledFunction']
 
 # Node kinds.
 _CONST, _ATOM, _ADD, _MUL, _DIV, _NEG = range(6)
@@ -296,6 +296,22 @@ def compile_source(source: str, name: str, namespace: dict | None = None) -> Cal
     return scope[name]
 
 
+def graph_source(graph: Graph, inputs: Sequence[str], outputs: Sequence[int],
+                 name: str = 'generated') -> tuple[str, int]:
+    """Return straight-line Python for ``outputs`` of the atoms ``inputs``, and its size.
+
+    The source defines one function ``name`` whose positional arguments are the atoms
+    ``inputs`` and which returns the tuple of ``outputs``; the size is its number of
+    assignments. See :func:`compile_graph`.
+    """
+    names = {graph.atom(n): n for n in inputs}
+    lines = emit_assignments(graph, reachable(graph, outputs), names)
+    ret = ', '.join(names[o] for o in outputs)
+    source = f'def {name}({", ".join(inputs)}):\n' + '\n'.join(lines)
+    source += f'\n    return ({ret}{"," if len(outputs) == 1 else ""})\n'
+    return source, len(lines)
+
+
 def compile_graph(graph: Graph, inputs: Sequence[str], outputs: Sequence[int],
                   name: str = 'generated') -> CompiledFunction:
     """Emit straight-line Python for ``outputs`` as functions of the atoms ``inputs``.
@@ -313,10 +329,5 @@ def compile_graph(graph: Graph, inputs: Sequence[str], outputs: Sequence[int],
     name : str
         Function name used in the generated source (for tracebacks).
     """
-    names = {graph.atom(n): n for n in inputs}
-    lines = emit_assignments(graph, reachable(graph, outputs), names)
-    ret = ', '.join(names[o] for o in outputs)
-    source = f'def {name}({", ".join(inputs)}):\n' + '\n'.join(lines)
-    source += f'\n    return ({ret}{"," if len(outputs) == 1 else ""})\n'
-    function = compile_source(source, name)
-    return CompiledFunction(function, len(lines), source)
+    source, size = graph_source(graph, inputs, outputs, name)
+    return CompiledFunction(compile_source(source, name), size, source)

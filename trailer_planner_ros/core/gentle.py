@@ -53,7 +53,9 @@ Method
    preferring plans that do not fold a hitch.
 
 Every loop is bounded by an iteration count (``max_iterations`` bounds the total) and
-by the caller's deadline; past the deadline the best exact plan so far is returned.
+the number of seeds, never by the time left: the same segment gets the same plan on
+any machine. The caller's safety net (:func:`.clock.check`) aborts a search that
+overruns it with :class:`.errors.PlanningTimeout`.
 """
 
 from __future__ import annotations
@@ -66,7 +68,8 @@ import numpy as np
 from numpy.polynomial import chebyshev as cheb
 from numpy.polynomial import legendre
 
-from .clock import search_clock
+from . import clock
+from .budget import spend
 from .chart import Chart
 from .kumpera_ruiz import u2_coordinate
 from .quadrature import PolynomialControls, endpoint_map
@@ -118,9 +121,6 @@ MARGIN_FLOOR = 0.01
 #: gentle path (π would fold the hitch: the planner refuses such plans).
 FOLD_BARRIER = 2.5
 FOLD_LIMIT = math.pi - 0.05
-
-#: Share of the time left before the caller's deadline that one gentle search may use.
-TIME_SHARE = 0.5
 
 #: Initial Levenberg–Marquardt damping (relative to the diagonal of the normal matrix).
 INITIAL_DAMPING = 1e-3
@@ -492,6 +492,7 @@ class GentleProblem:
                 return None
             if float(np.max(np.abs(residual))) <= bound:
                 return c, jac
+            spend()
             step = np.linalg.lstsq(jac, residual, rcond=None)[0]
             # Backtrack (halving, at most 6 times) until the residual decreases.
             for _ in range(7):
@@ -573,6 +574,7 @@ class GentleProblem:
                 return None
             if float(np.max(np.abs(residual))) <= 1e-7 * self.scale:
                 return c
+            spend()
             trial = c.copy()
             trial[:active] -= np.linalg.lstsq(jac, residual, rcond=None)[0]
             trial_residual, trial_jac = self.endpoint(trial)
@@ -772,13 +774,13 @@ def _null_space(jac: np.ndarray) -> np.ndarray:
 
 
 def _run(objective: _EffortObjective | _SizeObjective, point: _Point, jac: np.ndarray,
-         max_iterations: int, deadline: float, floor: float = MARGIN_FLOOR
+         max_iterations: int, floor: float = MARGIN_FLOOR
          ) -> tuple[_Point, np.ndarray, int, bool]:
     """Levenberg–Marquardt on x(1) = q from an exact, evaluated point (step 4).
 
     Returns the best point, the end-point Jacobian there, the steps spent (accepted
     plus rejected, at most ``max_iterations``) and whether the run stopped by itself
-    (converged or stalled) rather than on the step bound or the deadline.
+    (converged or stalled) rather than on the step bound.
     """
     problem = objective.problem
     damping = INITIAL_DAMPING if point.damping is None else point.damping
@@ -786,7 +788,9 @@ def _run(objective: _EffortObjective | _SizeObjective, point: _Point, jac: np.nd
     iterations = 0
     linearised = point.jr is not None or objective.linearise(point)
     stopped = not linearised
-    while linearised and iterations < max_iterations and search_clock() < deadline:
+    while linearised and iterations < max_iterations:
+        clock.check('the gentle optimiser (Levenberg-Marquardt steps)')
+        spend()
         iterations += 1
         # Damped Gauss–Newton step in the null space of the end-point Jacobian, with
         # Marquardt's scaling by the diagonal of the reduced normal matrix.
@@ -845,8 +849,7 @@ def _run(objective: _EffortObjective | _SizeObjective, point: _Point, jac: np.nd
 def minimise_effort(chart: Chart, p: np.ndarray, q: np.ndarray,
                     initial: PolynomialControls, *, u1_degree: int, u2_degree: int,
                     hitch_length: float = 1.0, max_iterations: int = FINAL_ITERATIONS,
-                    deadline: float = float('inf'), margin_floor: float = MARGIN_FLOOR
-                    ) -> GentleResult | None:
+                    margin_floor: float = MARGIN_FLOOR) -> GentleResult | None:
     """Low-effort exact controls from one starting point (steps 2–4 of the module doc).
 
     Parameters
@@ -863,8 +866,6 @@ def minimise_effort(chart: Chart, p: np.ndarray, q: np.ndarray,
         L (weights v2 in the effort).
     max_iterations : int
         Bound on Levenberg–Marquardt steps (accepted or rejected).
-    deadline : float
-        :func:`.clock.search_clock` value after which the best iterate is returned.
     margin_floor : float
         Steps may not push the margin below ``min(margin_floor, current)``.
 
@@ -884,8 +885,7 @@ def minimise_effort(chart: Chart, p: np.ndarray, q: np.ndarray,
     first = objective.point(start[0])
     if first is None:
         return None
-    point, _, iterations, _ = _run(objective, first, start[1], max_iterations, deadline,
-                                   margin_floor)
+    point, _, iterations, _ = _run(objective, first, start[1], max_iterations, margin_floor)
     return GentleResult(problem.controls(point.c), point.effort, iterations, point.margin)
 
 
@@ -924,7 +924,7 @@ def _chebyshev_means(degree: int) -> np.ndarray:
 
 def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
                     minimal: Sequence[PolynomialControls], *, hitch_length: float = 1.0,
-                    deadline: float = float('inf'), max_iterations: int | None = None
+                    max_iterations: int | None = None, generic_seeds: int | None = None
                     ) -> GentleResult | None:
     """Plan one segment gently (see the module docstring).
 
@@ -938,15 +938,14 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
         Exact minimal solutions (may be empty, e.g. in the abnormal case): fallbacks.
     hitch_length : float
         L (weights v2 in the effort).
-    deadline : float
-        :func:`.clock.search_clock` value bounding the search; it uses at most
-        :data:`TIME_SHARE` of the time left, then returns the best exact plan found
-        so far.
     max_iterations : int, optional
         Bound on all Levenberg–Marquardt steps of the size pulls and of the effort
         search together (default: only the module's per-run bounds). Making a seed
         exact is bounded separately (:data:`SLICE_ITERATIONS`,
         :data:`REACH_ITERATIONS`).
+    generic_seeds : int, optional
+        Generic seeds made exact at most (default :data:`GENERIC_SEEDS` up to two
+        trailers, :data:`GENERIC_SEEDS_LARGE` from three on).
 
     Returns
     -------
@@ -959,11 +958,6 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
     q = np.asarray(q, dtype=float)
     d1, d2 = len(flags) + 1 + GENTLE_EXTRA_U1, GENTLE_U2_DEGREE
     budget = math.inf if max_iterations is None else max(0, int(max_iterations))
-    # The search is anytime: it takes a share of the time left, so that the planner
-    # keeps time for via points, further segments and its checks.
-    now = search_clock()
-    if math.isfinite(deadline) and deadline > now:
-        deadline = now + TIME_SHARE * (deadline - now)
     spent = 0
     problem = GentleProblem(chart, p, q, d1, d2, hitch_length)
     size = _SizeObjective(problem)
@@ -980,9 +974,12 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
               if m.degrees[0] <= d1 and m.degrees[1] <= d2]
     generic = neutral_seeds(flags, p, q, d1, d2) if problem.scale <= MAX_SCALE else []
     found = 0
-    wanted = GENERIC_SEEDS if len(flags) <= 2 else GENERIC_SEEDS_LARGE
+    if generic_seeds is None:
+        wanted = GENERIC_SEEDS if len(flags) <= 2 else GENERIC_SEEDS_LARGE
+    else:
+        wanted = max(0, int(generic_seeds))
     for index, vector in enumerate(starts + generic):
-        if search_clock() > deadline or spent >= budget:
+        if spent >= budget:
             break
         if index >= len(starts) and found >= wanted:
             break
@@ -992,7 +989,7 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
             continue
         found += index >= len(starts)
         assert start is not None
-        point, jac, used, _ = _run(size, point, start[1], steps(SIZE_ITERATIONS), deadline)
+        point, jac, used, _ = _run(size, point, start[1], steps(SIZE_ITERATIONS))
         spent += used
         seeds.append((point.c, jac))
 
@@ -1022,10 +1019,10 @@ def gentle_controls(chart: Chart, p: np.ndarray, q: np.ndarray,
             round_steps = max(round_steps, FINAL_ITERATIONS)
         for entry in pool:
             entry.before = entry.point.effort
-            if entry.done or search_clock() > deadline or spent >= budget:
+            if entry.done or spent >= budget:
                 continue
             entry.point, entry.jac, used, entry.done = _run(
-                entry.objective, entry.point, entry.jac, steps(round_steps), deadline)
+                entry.objective, entry.point, entry.jac, steps(round_steps))
             spent += used
         if len(pool) == 1:
             break

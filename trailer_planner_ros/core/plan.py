@@ -88,6 +88,9 @@ class Plan:
         (:func:`.sensitivity.closed_loop_gain` of each; unit model). With the segments
         re-anchored at their starts (:func:`.execution.execute`) it bounds the growth
         until the goal. NaN when not computed.
+    search_steps : int
+        Steps (end-point evaluations with their Jacobian, :mod:`.budget`) the search
+        spent: the same on every machine for the same request and budget.
     """
 
     trailers: int
@@ -104,6 +107,7 @@ class Plan:
     max_hitch_angle: float
     reason: str
     closed_loop_gain: float = math.nan
+    search_steps: int = 0
 
     @property
     def duration(self) -> float:

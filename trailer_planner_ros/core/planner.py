@@ -70,16 +70,16 @@ from __future__ import annotations
 
 import math
 import re
-import time
 from typing import Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .clock import COMPILE_ALLOWANCE, compile_allowance, search_clock
+from . import clock
+from .budget import SearchBudget, allowance, resolve_budget, steps_spent
 from .chart import Chart
 from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
-                     TrailerPlannerError, UnreachableError)
+                     PlanningTimeout, TrailerPlannerError, UnreachableError)
 from .gentle import gentle_controls
 from .kumpera_ruiz import u2_coordinate
 from .pattern import Pattern, validate_configuration
@@ -94,7 +94,11 @@ from .solver import (iter_meeting_points, minimal_structure, project_to_endpoint
 from .timing import Piece as _Piece, time_scaling as _time_scaling
 
 __all__ = ['plan', 'select_chart', 'max_hitch', 'configuration_error', 'MODES',
-           'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN']
+           'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN', 'TIME_LIMIT']
+
+#: Default safety net of :func:`plan` in s: far above what the default budget needs on
+#: a loaded two-core machine, so that it only stops a search that cannot finish.
+TIME_LIMIT = 120.0
 
 #: Most truncated charts :func:`select_chart` scores in its backtracking search (there
 #: are 2^(n+2) − 4 in all: 124 for five trailers, 252 for six).
@@ -124,11 +128,6 @@ ACCEPT_MARGIN = 1e-3
 #: the bound, the re-anchored closed loop reached the goal within 7e-12 to 2.5e-9.)
 MAX_CLOSED_LOOP_GAIN = 1e5
 
-#: Share of the time left that the chain of charts gets before the straightening route,
-#: by number of trailers: half up to three, a quarter for four and a tenth from five on,
-#: where the chain rarely succeeds (9 of 100 four-trailer pairs of the 500-pair
-#: benchmark, none of five) and a five-trailer route takes 4 to 7 s.
-_CHAIN_SHARE = (0.5, 0.5, 0.5, 0.5, 0.25, 0.1)
 #: Travel between the straightening route's way points, in hitch lengths.
 _ROUTE_STEP = 0.5
 #: Largest hitch angle (rad) of a train the straightening route counts as straight.
@@ -161,14 +160,6 @@ _MOTION_END_TOLERANCE = 1e-14
 #: routes of the 500-pair benchmark): such a piece is kept only where its end, mapped
 #: back by ψ, lies within _PIECE_END_TOLERANCE of the span's end configuration.
 _MOTION_FALLBACK_TOLERANCE = 1e-10
-#: Times a failing forward span of the straightening route may be halved, in depth: the
-#: car's first swing under the steering law (its hitch angle can change by 1.4 rad in
-#: 0.3 hitch lengths) needed pieces of 1/64 of a way point's step in two of six
-#: five-trailer starts examined.
-_ROUTE_SPLITS = 5
-#: Spans the middle of the straightening route (between the straightened trains) may be
-#: bisected into.
-_ROUTE_MIDDLE_BUDGET = 8
 #: The middle of the route (:func:`_route_middle`): travel between way points of the
 #: start's train driven onto the goal's line (hitch lengths), how close to the line it
 #: must get (m and rad), and how far behind the goal's train it is joined to it (hitch
@@ -178,15 +169,13 @@ _TRACK_STEP = 2.0
 _TRACK_TOLERANCE = 1e-2
 _JOIN_DISTANCE = 4.0
 #: The gentle mode's middle of the route (:func:`_gentle_middle`): the most trailers it
-#: is tried for, the share of the time left it may use and the most spans of its chain.
+#: is tried for (the most spans of its chain are the budget's ``gentle_middle_spans``).
 #: The tracked middle drives 25 to 51 hitch lengths for three and four trailers
 #: (compare.py), while the straightened trains are a few hitch lengths apart: on 12
 #: four-trailer cases of compare.py a gentle middle halved the route's effort or better
 #: in 6 (e.g. 3440 -> 548) and left 6 unchanged, at 0.5 to 3.7 s more CPU; on 6
 #: five-trailer pairs of the 500-pair benchmark it changed no plan, at 3 to 4 s more.
 _GENTLE_MIDDLE_TRAILERS = 4
-_GENTLE_MIDDLE_SHARE = 0.5
-_GENTLE_MIDDLE_SPANS = 2
 #: Largest distance (m, rad, unit model) of the straightening route's last piece's end
 #: from the goal before a correcting segment is tried (:func:`_plan_route` Step 4): a
 #: tenth of the plan's own :data:`GOAL_TOLERANCE`.
@@ -329,7 +318,7 @@ def _grid_quality(chart: Chart, trajectory: KRTrajectory) -> tuple[bool, float]:
 
 
 def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
-                    hitch_length: float, deadline: float,
+                    hitch_length: float, budget: SearchBudget,
                     known: tuple[PolynomialControls, ...] = ()
                     ) -> list[tuple[KRTrajectory, str]]:
     """List the candidate controls of one segment from p to q in ``chart``.
@@ -348,8 +337,8 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     # one more candidate).
     if not (known and minimal_structure(flags).method == 'newton'):
         try:
-            solutions = solve_minimal(flags, p, q, time_limit=max(1e-3, min(
-                0.5, deadline - search_clock())))
+            solutions = solve_minimal(flags, p, q, seeds=budget.minimal_seeds,
+                                      max_iterations=budget.minimal_iterations)
         except UnreachableError as exc:
             minimal_error = exc
     controls = [solution.controls for solution in solutions]
@@ -380,7 +369,8 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
         return candidates
     try:
         result = gentle_controls(chart, p, q, [t.controls for t, _ in candidates],
-                                 hitch_length=hitch_length, deadline=deadline)
+                                 hitch_length=hitch_length,
+                                 generic_seeds=budget.seeds(len(flags)))
     except (ConfigurationError, np.linalg.LinAlgError) as exc:
         raise UnreachableError(f'gentle plan in chart {chart.pattern} failed numerically: '
                                f'{exc}') from None
@@ -391,7 +381,7 @@ def _single_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
 
 
 def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
-                      hitch_length: float, deadline: float, za: np.ndarray, floor: float,
+                      hitch_length: float, budget: SearchBudget, za: np.ndarray, floor: float,
                       allow_fold: bool, known: tuple[PolynomialControls, ...] = ()
                       ) -> _Piece:
     """Return the best candidate segment from p to q that passes every check.
@@ -407,7 +397,7 @@ def _accepted_segment(chart: Chart, p: np.ndarray, q: np.ndarray, mode: str,
     UnreachableError with the first candidate's reason when none passes. ``known``: see
     :func:`_single_segment`.
     """
-    candidates = _single_segment(chart, p, q, mode, hitch_length, deadline, known)
+    candidates = _single_segment(chart, p, q, mode, hitch_length, budget, known)
     # Several candidates: rank them by effort first, so that the checks below stop at
     # the first (least-effort) candidate that passes them all; that candidate is the
     # least-effort one among those that pass, as if every candidate were checked.
@@ -481,26 +471,26 @@ def _via_points(flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray) -> list[n
 
 
 def _plan_in_chart(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: str,
-                   hitch_length: float, deadline: float, allow_fold: bool) -> list[_Piece]:
+                   hitch_length: float, budget: SearchBudget, allow_fold: bool) -> list[_Piece]:
     """Plan the segments from za to zb inside one chart: one if possible, else via points.
 
     The inputs are already validated, so a :class:`ConfigurationError` raised inside
     (a KR path that overflows to a non-finite configuration) means this chart failed.
     """
     try:
-        return _plan_in_chart_checked(chart, za, zb, mode, hitch_length, deadline, allow_fold)
+        return _plan_in_chart_checked(chart, za, zb, mode, hitch_length, budget, allow_fold)
     except (ConfigurationError, np.linalg.LinAlgError) as exc:
         raise UnreachableError(f'planning in chart {chart.pattern} failed numerically: '
                                f'{exc}') from None
 
 
 def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: str,
-                           hitch_length: float, deadline: float, allow_fold: bool
+                           hitch_length: float, budget: SearchBudget, allow_fold: bool
                            ) -> list[_Piece]:
     p, q = chart.phi(za), chart.phi(zb)
     floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(chart.margins(np.stack([za, zb])))))
     try:
-        piece = _accepted_segment(chart, p, q, mode, hitch_length, deadline, za, floor,
+        piece = _accepted_segment(chart, p, q, mode, hitch_length, budget, za, floor,
                                   allow_fold)
         piece.reason = 'single segment'
         return [piece]
@@ -526,25 +516,23 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
     def splits() -> Iterator[tuple[str, np.ndarray, Known, Known]]:
         # Lazily: the meeting points are only searched once the via points failed.
         if use_via:
-            for w in _via_points(flags, p, q):
+            for w in _via_points(flags, p, q)[:budget.via_points]:
                 yield 'via', w, (), ()
-        if mode == 'minimal' and search_clock() <= deadline:
-            for meeting in iter_meeting_points(flags, p, q, time_limit=max(1e-3, min(
-                    1.0, deadline - search_clock()))):
+        if mode == 'minimal':
+            for meeting in iter_meeting_points(flags, p, q, count=budget.meeting_points,
+                                               attempts=budget.meeting_attempts,
+                                               max_iterations=budget.meeting_iterations):
                 yield 'meeting', meeting.point, (meeting.first,), (meeting.second,)
-                if search_clock() > deadline:
-                    return  # not even the search for the next point
 
     halves: list[str] = []  # why each tried split failed
     tried = {'via': 0, 'meeting': 0}
     for kind, w, known_first, known_second in splits():
-        if search_clock() > deadline:
-            break
+        clock.check(f'the via and meeting points in chart {chart.pattern}')
         tried[kind] += 1
         try:
-            first = _accepted_segment(chart, p, w, mode, hitch_length, deadline, za, floor,
+            first = _accepted_segment(chart, p, w, mode, hitch_length, budget, za, floor,
                                       allow_fold, known_first)
-            second = _accepted_segment(chart, w, q, mode, hitch_length, deadline, za, floor,
+            second = _accepted_segment(chart, w, q, mode, hitch_length, budget, za, floor,
                                        allow_fold, known_second)
         except UnreachableError as exc:
             halves.append(str(exc))
@@ -625,7 +613,7 @@ def _way_points(za: np.ndarray, zb: np.ndarray, pieces: int) -> list[np.ndarray]
 
 
 def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
-               deadline: float, max_pieces: int, allow_fold: bool, route: bool = True
+               budget: SearchBudget, max_pieces: int, allow_fold: bool, route: bool = True
                ) -> tuple[list[_Piece], str, bool]:
     """Plan from za to zb: in one chart if possible, else through a chain of charts.
 
@@ -636,23 +624,21 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     that no chart covers, or that fails in its chart, is split at its midpoint, and
     only the failing halves are split again (at most ``max_pieces`` spans in all).
     When that fails and ``route`` is set, the straightening route (:func:`_plan_route`)
-    is tried: the chain gets its share of the time left (:data:`_CHAIN_SHARE`), the route
-    the rest, under each steering gain of :data:`_ROUTE_GAINS` in turn until one plans
-    (a gain is not tried once the time limit has passed).
+    is tried, under each steering gain of :data:`_ROUTE_GAINS` in turn (the first
+    ``budget.route_gains`` of them) until one plans.
     """
-    budget = [max_pieces]
     failures: list[str] = []
-    now = search_clock()
-    share = _CHAIN_SHARE[min(za.size - 3, len(_CHAIN_SHARE) - 1)]
-    chain_deadline = now + share * (deadline - now) if route and za.size > 3 else deadline
+    # With the route to fall back on, the chain gets a fixed share of the call's steps.
+    chain_steps = budget.chain_steps(za.size - 3) if route and za.size > 3 else budget.steps
     try:
-        pieces = _plan_span(za, zb, mode, hitch_length, chain_deadline, allow_fold, budget,
-                            failures)
+        with allowance(chain_steps, 'the chain of charts'):
+            pieces = _plan_span(za, zb, mode, hitch_length, budget, allow_fold, [max_pieces],
+                                failures)
     except UnreachableError as exc:
         if not (route and za.size > 3):
             raise
         try:
-            return _route_with_gains(za, zb, mode, hitch_length, deadline, allow_fold,
+            return _route_with_gains(za, zb, mode, hitch_length, budget, allow_fold,
                                      f'the chain failed: {_short(str(exc))}') + (True,)
         except UnreachableError as route_exc:
             raise UnreachableError(f'{exc}; then {route_exc}') from None
@@ -670,27 +656,22 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
 
 
 def _route_with_gains(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
-                      deadline: float, allow_fold: bool, because: str
+                      budget: SearchBudget, allow_fold: bool, because: str
                       ) -> tuple[list[_Piece], str]:
     """Plan the straightening route under each steering gain of :data:`_ROUTE_GAINS` in turn.
 
     The first gain that plans wins (the first one, STEERING_GAIN, is the route's
-    default; the others drive through other configurations); a gain is not tried once
-    the time limit has passed. ``because``: why the route is planned (for the plan's
-    reason). Raises UnreachableError listing every gain's failure.
+    default; the others drive through other configurations); ``budget.route_gains``
+    gains at most. ``because``: why the route is planned (for the plan's reason).
+    Raises UnreachableError listing every gain's failure.
     """
     route_failures: list[str] = []
-    for gain in _ROUTE_GAINS:
-        if route_failures and search_clock() > deadline:
-            break
+    for gain in _ROUTE_GAINS[:budget.route_gains]:
         try:
-            return _plan_route(za, zb, mode, hitch_length, deadline, allow_fold, because, gain)
+            return _plan_route(za, zb, mode, hitch_length, budget, allow_fold, because, gain)
         except UnreachableError as route_exc:
             route_failures.append(f'with steering gain {gain:g}: {route_exc}')
-    tried = (f'; {len(_ROUTE_GAINS) - len(route_failures)} steering gains not tried '
-             '(time limit)' if len(route_failures) < len(_ROUTE_GAINS) else '')
-    raise UnreachableError(f'the straightening route failed {"; then ".join(route_failures)}'
-                           f'{tried}')
+    raise UnreachableError(f'the straightening route failed {"; then ".join(route_failures)}')
 
 
 #: A span of the straightening route: (a, b, law, reverse, travel); see :func:`_plan_route`.
@@ -698,7 +679,7 @@ _RouteSpan = tuple[np.ndarray, np.ndarray, SteeringLaw | None, bool | None, floa
 
 
 def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
-                deadline: float, allow_fold: bool, because: str, gain: float = STEERING_GAIN
+                budget: SearchBudget, allow_fold: bool, because: str, gain: float = STEERING_GAIN
                 ) -> tuple[list[_Piece], str]:
     """Plan along the straightening route: way points on feasible forward motions.
 
@@ -762,11 +743,9 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
         if middle_failure and in_middle:
             planned.append([])
             continue
-        if search_clock() > deadline:
-            raise UnreachableError(f'the time limit stopped the straightening route after '
-                                   f'{k} of its {len(spans)} spans')
+        clock.check(f'the straightening route (span {k + 1} of {len(spans)})')
         try:
-            planned.append(_route_span_pieces(span, hitch_length, deadline, allow_fold,
+            planned.append(_route_span_pieces(span, hitch_length, budget, allow_fold,
                                               failures, exact_end=k == len(spans) - 1))
         except UnreachableError as exc:
             law, reverse = span[2], span[3]
@@ -789,7 +768,7 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     middle_note = f'{travel:g} in the middle'
     if gentle_middle:
         direct = _gentle_middle(ahead_a.points[-1], ahead_b.points[-1], hitch_length,
-                                deadline, allow_fold, failures)
+                                budget, allow_fold, failures)
         tracked_effort = math.inf if middle_failure else _effort_at_one_second(
             forward + between + backward, hitch_length)
         if direct is not None and _effort_at_one_second(
@@ -811,7 +790,7 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     end = last.chart.psi(last.trajectory.end)
     miss = configuration_error(end, zb)
     if miss > _ROUTE_END_TOLERANCE:
-        correction = _correcting_span(last.chart, end, zb, hitch_length, deadline,
+        correction = _correcting_span(last.chart, end, zb, hitch_length, budget,
                                       allow_fold, failures)
         if correction is not None:
             for piece in correction:
@@ -829,7 +808,7 @@ def _plan_route(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                     f'segments, because {because}')
 
 
-def _route_span_pieces(span: _RouteSpan, hitch_length: float, deadline: float,
+def _route_span_pieces(span: _RouteSpan, hitch_length: float, budget: SearchBudget,
                        allow_fold: bool, failures: list[str], exact_end: bool
                        ) -> list[_Piece]:
     """Plan one span of the straightening route (Step 3 of :func:`_plan_route`)."""
@@ -841,31 +820,32 @@ def _route_span_pieces(span: _RouteSpan, hitch_length: float, deadline: float,
     if law is None or reverse is None:
         if not configuration_error(a, b) > 0.0:
             return []
-        return _plan_span(a, b, 'minimal', hitch_length, deadline, allow_fold,
-                          [_ROUTE_MIDDLE_BUDGET], failures)
-    added = _plan_forward_span(a, b, distance, reverse, law, _ROUTE_SPLITS, 'minimal',
-                               hitch_length, deadline, allow_fold, failures,
+        return _plan_span(a, b, 'minimal', hitch_length, budget, allow_fold,
+                          [budget.route_middle_spans], failures)
+    added = _plan_forward_span(a, b, distance, reverse, law, budget.route_splits, 'minimal',
+                               hitch_length, budget, allow_fold, failures,
                                exact_end=exact_end)
     for piece in added:
         piece.reason = piece.reason or _route_reason(law, reverse)
     return added
 
 
-def _gentle_middle(a: np.ndarray, b: np.ndarray, hitch_length: float, deadline: float,
+def _gentle_middle(a: np.ndarray, b: np.ndarray, hitch_length: float, budget: SearchBudget,
                    allow_fold: bool, failures: list[str]) -> list[_Piece] | None:
     """Plan the straightening route's middle gently, or return None (Step 3b of _plan_route).
 
     From the straightened start a to the straightened goal b (a few hitch lengths apart,
     every hitch angle within :data:`_ROUTE_STRAIGHT`) as a chain's span of at most
-    :data:`_GENTLE_MIDDLE_SPANS` spans in the gentle mode, within
-    :data:`_GENTLE_MIDDLE_SHARE` of the time left. Failures are appended to
+    ``budget.gentle_middle_spans`` spans in the gentle mode. Failures are appended to
     ``failures``.
     """
-    now = search_clock()
-    share_deadline = now + _GENTLE_MIDDLE_SHARE * max(deadline - now, 0.0)
     try:
-        pieces = _plan_span(a, b, 'gentle', hitch_length, share_deadline, allow_fold,
-                            [_GENTLE_MIDDLE_SPANS], failures)
+        with allowance(int(budget.middle_share * budget.steps),
+                       'the gentle middle of the route'):
+            pieces = _plan_span(a, b, 'gentle', hitch_length, budget, allow_fold,
+                                [budget.gentle_middle_spans], failures)
+    except PlanningTimeout:
+        raise
     except (TrailerPlannerError, np.linalg.LinAlgError) as exc:
         # Any failure, an overflowing path too, leaves the tracked middle in place.
         failures.append(str(exc) or type(exc).__name__)
@@ -897,7 +877,7 @@ def _end_miss(chart: Chart, trajectory: KRTrajectory, target: np.ndarray) -> flo
 
 
 def _correcting_span(chart: Chart, end: np.ndarray, zb: np.ndarray, hitch_length: float,
-                     deadline: float, allow_fold: bool, failures: list[str]
+                     budget: SearchBudget, allow_fold: bool, failures: list[str]
                      ) -> list[_Piece] | None:
     """Plan from ``end`` to the nearby zb (Step 4 of :func:`_plan_route`), or None.
 
@@ -906,12 +886,12 @@ def _correcting_span(chart: Chart, end: np.ndarray, zb: np.ndarray, hitch_length
     are appended to ``failures``.
     """
     try:
-        return _plan_in_chart(chart, end, zb, 'minimal', hitch_length, deadline, allow_fold)
+        return _plan_in_chart(chart, end, zb, 'minimal', hitch_length, budget, allow_fold)
     except UnreachableError as exc:
         failures.append(str(exc))
     try:
-        return _plan_span(end, zb, 'minimal', hitch_length, deadline, allow_fold,
-                          [_ROUTE_MIDDLE_BUDGET], failures)
+        return _plan_span(end, zb, 'minimal', hitch_length, budget, allow_fold,
+                          [budget.route_middle_spans], failures)
     except UnreachableError as exc:
         failures.append(str(exc))
     return None
@@ -984,7 +964,7 @@ def _route_middle(a: np.ndarray, b: np.ndarray, straightening: MeanHeading
 
 def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
                        law: SteeringLaw, splits: int, mode: str, hitch_length: float,
-                       deadline: float, allow_fold: bool, failures: list[str],
+                       budget: SearchBudget, allow_fold: bool, failures: list[str],
                        exact_end: bool = False) -> list[_Piece]:
     """Plan from a to b (b = a driven forward by ``distance`` under ``law``), or back.
 
@@ -1003,8 +983,7 @@ def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: b
                               exact_end)]
     except UnreachableError as exc:
         failures.append(str(exc))
-    if search_clock() > deadline:
-        raise UnreachableError(f'time limit reached; {_short(failures[-1])}')
+    clock.check('a forward span of the straightening route')
     if splits > 0:
         middle = drive_forward(a, 0.5 * distance, law)
         halves = [(a, middle), (middle, b)]
@@ -1013,11 +992,11 @@ def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: b
         out: list[_Piece] = []
         for k, (first, second) in enumerate(halves):
             out += _plan_forward_span(first, second, 0.5 * distance, reverse, law,
-                                      splits - 1, mode, hitch_length, deadline,
+                                      splits - 1, mode, hitch_length, budget,
                                       allow_fold, failures, exact_end and k == 1)
         return out
     za, zb = (b, a) if reverse else (a, b)
-    return _plan_span(za, zb, mode, hitch_length, deadline, allow_fold, [1], failures)
+    return _plan_span(za, zb, mode, hitch_length, budget, allow_fold, [1], failures)
 
 
 def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
@@ -1132,16 +1111,15 @@ def _short(text: str, limit: int = 300) -> str:
     return text if len(text) <= limit else text[:limit - 1] + '…'
 
 
-def _chain_failure(limit: str, failures: list[str]) -> str:
-    """Return the reason of a failed chain search: the limit that stopped it, then why.
+def _chain_failure(failures: list[str]) -> str:
+    """Return the reason of a failed chain search: the chain limit stopped it, then why.
 
     One failed span: its reason. Several: their number, the first one's reason (why a
     chain was needed), and the three most frequent kinds of cause (causes differ within
     a kind only in numbers and chart names), each as 'k x <its first cause>', cut to
     300 characters each.
     """
-    head = (f'goal not reached within the chain limit and the time limit (the {limit} '
-            f'stopped the search)')
+    head = 'goal not reached within the chain limit (the most spans of a chain)'
     if len(failures) == 1:
         return f'{head}: {failures[0]}'
     kinds: dict[str, list[str]] = {}
@@ -1157,26 +1135,24 @@ def _chain_failure(limit: str, failures: list[str]) -> str:
 
 
 def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
-               deadline: float, allow_fold: bool, budget: list[int], failures: list[str]
+               budget: SearchBudget, allow_fold: bool, spans: list[int], failures: list[str]
                ) -> list[_Piece]:
-    """Plan one span of a chain; ``budget[0]`` is the number of spans still allowed."""
+    """Plan one span of a chain; ``spans[0]`` is the number of spans still allowed."""
     chart = select_chart(za, zb)
     why = 'no single chart contains both start and goal'
     if chart is not None:
         try:
-            return _plan_in_chart(chart, za, zb, mode, hitch_length, deadline, allow_fold)
+            return _plan_in_chart(chart, za, zb, mode, hitch_length, budget, allow_fold)
         except UnreachableError as exc:
             why = str(exc)
     failures.append(why)
     # Splitting turns one span into two: it needs one more span of the budget.
-    out_of_time = search_clock() > deadline
-    if budget[0] < 2 or out_of_time:
-        limit = 'time limit' if out_of_time else 'chain limit'
-        raise UnreachableError(_chain_failure(limit, failures))
-    budget[0] -= 1
+    if spans[0] < 2:
+        raise UnreachableError(_chain_failure(failures))
+    spans[0] -= 1
     middle = _way_points(za, zb, 2)[1]
-    first = _plan_span(za, middle, mode, hitch_length, deadline, allow_fold, budget, failures)
-    return first + _plan_span(middle, zb, mode, hitch_length, deadline, allow_fold, budget,
+    first = _plan_span(za, middle, mode, hitch_length, budget, allow_fold, spans, failures)
+    return first + _plan_span(middle, zb, mode, hitch_length, budget, allow_fold, spans,
                               failures)
 
 
@@ -1208,7 +1184,7 @@ def _route_comparison_effort(trailers: int) -> float:
 
 def _compare_with_route(
         pieces: list[_Piece], reason: str, za: np.ndarray, zb: np.ndarray,
-        hitch_length: float, deadline: float, allow_fold: bool,
+        hitch_length: float, budget: SearchBudget, allow_fold: bool,
         timing: tuple[float | None, float | None, float | None], warp: bool = True
 ) -> tuple[list[_Piece], str]:
     """Gentle mode: return the plan found in the charts, or the route's where it costs less.
@@ -1219,11 +1195,11 @@ def _compare_with_route(
     each plan's own duration: with velocity limits the longer plan is also the slower
     one). A plan whose effort times duration is at most :data:`ROUTE_COMPARISON_EFFORT`
     (:data:`ROUTE_COMPARISON_EFFORT_ONE_TRAILER` for one trailer) is returned at once.
-    Otherwise the straightening route is planned in the time left
-    (:func:`_route_with_gains`), and the plan of less effort is returned, the route's
-    with a reason that gives both efforts. The first plan is kept when the route fails
-    in any way (no route within the time limit, a path that overflows, a given
-    duration too short for the limits) while its own time scaling does not.
+    Otherwise the straightening route is planned too (:func:`_route_with_gains`), and
+    the plan of less effort is returned, the route's with a reason that gives both
+    efforts. The first plan is kept when the route fails in any way (no route within
+    the budget, a path that overflows, a given duration too short for the limits)
+    while its own time scaling does not; a :class:`PlanningTimeout` is never caught.
     """
     try:
         durations, effort, _ = _time_scaling(pieces, hitch_length, *timing, warp)
@@ -1235,10 +1211,12 @@ def _compare_with_route(
         return pieces, reason
     try:
         route_pieces, route_reason = _route_with_gains(
-            za, zb, 'gentle', hitch_length, deadline, allow_fold,
+            za, zb, 'gentle', hitch_length, budget, allow_fold,
             f'the gentle plan ({_short(reason, 120)}) has effort {effort:.4g} '
             f'({at_one_second:.4g} at 1 s, more than {threshold:g})')
         route_effort = _time_scaling(route_pieces, hitch_length, *timing, warp)[1]
+    except PlanningTimeout:
+        raise
     except (TrailerPlannerError, np.linalg.LinAlgError):
         return pieces, reason
     if not route_effort < effort:
@@ -1250,9 +1228,9 @@ def _compare_with_route(
 def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
          mode: str = 'gentle', duration: float | None = None,
          max_speed: float | None = None, max_yaw_rate: float | None = None,
-         hitch_length: float = 1.0, time_limit: float = 10.0, max_charts: int = 8,
-         allow_fold: bool = True, route: bool = True, time_warp: bool | None = None
-         ) -> Plan:
+         hitch_length: float = 1.0, time_limit: float = TIME_LIMIT,
+         max_charts: int | None = None, allow_fold: bool = True, route: bool = True,
+         time_warp: bool | None = None, budget: SearchBudget | str | None = None) -> Plan:
     """Plan an exact motion of the n-trailer from ``start`` to ``goal``.
 
     Parameters
@@ -1273,14 +1251,13 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     hitch_length : float
         L in m (> 0).
     time_limit : float
-        Wall-time budget of the search in s (> 0). Generous by default so that the gentle
-        optimiser stops on its iteration bounds, not on the clock, even on a loaded machine.
-        The one-time compilation of a chart's formulas (a pattern's first use in this
-        process, about 1 s for five trailers) is not counted, up to
-        :data:`.clock.COMPILE_ALLOWANCE` s per call (:mod:`.clock`), so the first plans
-        of a process may take longer than ``time_limit``.
-    max_charts : int
-        Most charts of a chain (≥ 2).
+        Safety net in s (> 0; inf for none): a call that runs longer raises
+        :class:`.errors.PlanningTimeout`, naming the stage. The search itself is bounded
+        by ``budget``, never by the time left, so the plan does not depend on the
+        machine's speed or load; chart formulas compiled on a pattern's first use
+        (cached on disk, :mod:`.chart_cache`) count too.
+    max_charts : int, optional
+        Most spans of a chain of charts (≥ 2; default: the budget's ``chain_spans``).
     allow_fold : bool
         Whether a path may carry a hitch angle through ±π (a physical fold; the
         paper's own Figure 1 and 2 plans do). Charts are always chosen so that start
@@ -1292,12 +1269,11 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         from the goal until both trains are straight, the start's train drives onto the
         goal train's line and is joined to it, and the plan follows those motions (the
         goal's ones backwards) with short segments (:func:`_plan_route`). Such a plan
-        has tens of segments and drives tens of hitch lengths; the chain then gets half
-        the time limit (a quarter for four trailers, a tenth from five on). In the gentle
-        mode the route is also planned, in the time left, where the plan found in the
-        charts (one chart or a chain) costs more than :data:`ROUTE_COMPARISON_EFFORT` at
-        a duration of 1 s (:data:`ROUTE_COMPARISON_EFFORT_ONE_TRAILER` for one trailer),
-        and the plan of less effort is returned (its reason gives both efforts).
+        has tens of segments and drives tens of hitch lengths. In the gentle mode the
+        route is also planned where the plan found in the charts (one chart or a
+        chain) costs more than :data:`ROUTE_COMPARISON_EFFORT` at a duration of 1 s
+        (:data:`ROUTE_COMPARISON_EFFORT_ONE_TRAILER` for one trailer), and the plan of
+        less effort is returned (its reason gives both efforts).
     time_warp : bool, optional
         Whether to choose the pace along each segment's path (:mod:`.warp`): with a
         duration, constant speed along the path (the least effort of that path); with
@@ -1308,6 +1284,11 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         the paper. Default: True in
         the gentle mode, False in the minimal mode (the paper's plan). The path, the
         goal reached and the closed-loop gain are the same either way.
+    budget : SearchBudget or str, optional
+        Counted work of every search (:mod:`.budget`): a :class:`.budget.SearchBudget` or
+        the name of a preset of :data:`.budget.BUDGETS` (default ``'default'``, the
+        budget of the CLI and the node too). The same inputs and budget give the same
+        plan.
 
     Returns
     -------
@@ -1324,8 +1305,10 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         closed loop that amplifies perturbations more than :data:`MAX_CLOSED_LOOP_GAIN`).
     PlanningError
         A numerical failure (the plan would miss the goal).
+    PlanningTimeout
+        The safety net ``time_limit`` ran out; no plan is returned.
     """
-    started = time.perf_counter()
+    started = clock.now()
     # Step 1: validation and scaling to the unit model.
     if trailers is not None and (not isinstance(trailers, (int, np.integer))
                                  or isinstance(trailers, bool)):
@@ -1346,7 +1329,9 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         raise ConfigurationError(f'duration must be between 1e-6 s and 1e9 s, got {total!r}')
     speed = _positive(max_speed, 'max_speed', 'm/s')
     yaw = _positive(max_yaw_rate, 'max_yaw_rate', 'rad/s')
-    budget = _positive(time_limit, 'time_limit', 's', required=True)
+    limit = (math.inf if time_limit == math.inf
+             else _positive(time_limit, 'time_limit', 's', required=True))
+    search = resolve_budget(budget)
     if not isinstance(allow_fold, (bool, np.bool_)):
         raise ConfigurationError(f'allow_fold must be True or False, got {allow_fold!r}')
     if not isinstance(route, (bool, np.bool_)):
@@ -1355,13 +1340,16 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         time_warp = mode == 'gentle'
     if not isinstance(time_warp, (bool, np.bool_)):
         raise ConfigurationError(f'time_warp must be True, False or None, got {time_warp!r}')
-    assert budget is not None
+    assert limit is not None
     if total is None and (speed is None or yaw is None):
         raise ConfigurationError('give a duration, or both max_speed and max_yaw_rate to '
                                  'choose the duration from')
-    if not isinstance(max_charts, int) or max_charts < 2:
-        raise ConfigurationError(f'max_charts must be an integer >= 2, got {max_charts!r}')
     n = zs.size - 3
+    if max_charts is None:
+        max_charts = max(2, search.spans(n))
+    if (not isinstance(max_charts, (int, np.integer)) or isinstance(max_charts, bool)
+            or max_charts < 2):
+        raise ConfigurationError(f'max_charts must be an integer >= 2, got {max_charts!r}')
     # The model is invariant under translations of ξ: plan relative to the start, so
     # that far-away positions do not inflate the KR coordinates.
     origin = (float(zs[0]), float(zs[1]))
@@ -1374,20 +1362,18 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
         raise UnreachableError('start and goal are the same configuration: nothing to plan '
                                '(a zero-length plan has no duration)')
 
-    # Steps 2–5: unit-model segments. The search's deadline is on the search clock:
-    # chart formulas compiled on their first use in this process (up to
-    # COMPILE_ALLOWANCE seconds of them) do not use up the time limit (see .clock).
-    with compile_allowance(COMPILE_ALLOWANCE):
-        deadline = search_clock() + budget
-        pieces, reason, on_route = _plan_unit(unit_start, unit_goal, mode, length, deadline,
-                                              max_charts, bool(allow_fold), bool(route))
+    # Steps 2–5: unit-model segments, within the budget's counted work; the safety
+    # net only aborts (PlanningTimeout), it never chooses between plans.
+    with clock.safety_net(limit), allowance(search.steps, 'the search'):
+        pieces, reason, on_route = _plan_unit(unit_start, unit_goal, mode, length, search,
+                                              int(max_charts), bool(allow_fold), bool(route))
         # Step 5c (gentle mode): a plan in the charts of high effort against the
-        # straightening route, in the time left (:func:`_compare_with_route`).
-        if (mode == 'gentle' and route and n > 0 and not on_route
-                and search_clock() <= deadline):
+        # straightening route (:func:`_compare_with_route`).
+        if mode == 'gentle' and route and n > 0 and not on_route:
             pieces, reason = _compare_with_route(
-                pieces, reason, unit_start, unit_goal, length, deadline, bool(allow_fold),
+                pieces, reason, unit_start, unit_goal, length, search, bool(allow_fold),
                 (total, speed, yaw), bool(time_warp))
+        steps = steps_spent()
 
     # Step 6: time scaling (:func:`.timing.time_scaling`), with a warp per segment or none.
     durations, effort, warps = _time_scaling(pieces, length, total, speed, yaw,
@@ -1421,7 +1407,7 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
                            for seg in segments])
     hitch = max_hitch(path, zs)
     return Plan(n, mode, length, zs.copy(), zg.copy(), tuple(segments), crossings, effort,
-                margin, error, time.perf_counter() - started, hitch, reason, gain)
+                margin, error, clock.now() - started, hitch, reason, gain, steps)
 
 
 # Keep PatternError importable from here for callers that catch planner errors by name.

@@ -54,7 +54,8 @@ from typing import Callable, Iterator
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .clock import search_clock
+from . import clock
+from .budget import spend
 from .errors import ConfigurationError, PlanningError, UnreachableError
 from .kumpera_ruiz import SingularLike, endpoint_u1_degrees, normalize_singular, u2_coordinate
 from .pattern import float_array
@@ -265,14 +266,14 @@ class _System:
         return float(np.max(np.abs(x1 - self.q))) / self.scale
 
 
-def _newton(system: _System, a: np.ndarray, max_iterations: int, tolerance: float,
-            deadline: float) -> tuple[np.ndarray, float, int]:
+def _newton(system: _System, a: np.ndarray, max_iterations: int, tolerance: float
+            ) -> tuple[np.ndarray, float, int]:
     """Damped Newton iteration on the square system from ``a``.
 
     Returns the last iterate, its relative residual (from the plain evaluation,
     :meth:`_System.relative`) and the iterations spent. Stops as soon as the
-    residual is ≤ ``tolerance``; after ``max_iterations`` steps; at ``deadline``
-    (a :func:`.clock.search_clock` value); when no halving of the Newton step
+    residual is ≤ ``tolerance``; after ``max_iterations`` steps; when no halving of the
+    Newton step
     decreases ‖F‖₂ (a local minimum of the merit function, or the rounding floor);
     or on divergence.
     """
@@ -287,8 +288,10 @@ def _newton(system: _System, a: np.ndarray, max_iterations: int, tolerance: floa
             rel = system.relative(a)
             if rel <= tolerance:
                 return a, rel, it
-        if it >= max_iterations or search_clock() > deadline:
+        if it >= max_iterations:
             break
+        clock.check('the minimal solve (Newton iterations)')
+        spend()
         it += 1
         if not (np.all(np.isfinite(jac)) and np.all(np.isfinite(res))):
             break
@@ -422,7 +425,8 @@ def _quadratic_roots(system: _System, row: int, a_p: np.ndarray,
 
 
 def solve_minimal(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
-                  max_iterations: int = 40, time_limit: float = 0.5, seeds: int = 16,
+                  max_iterations: int = 40, time_limit: float | None = None,
+                  seeds: int = 16,
                   tolerance: float = TOLERANCE, abnormal_tolerance: float = 1e-9,
                   max_solutions: int | None = None) -> list[KRSolution]:
     """Steer the KR system from p to q with the paper's minimal controls.
@@ -439,9 +443,11 @@ def solve_minimal(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     max_iterations : int
         Newton iterations per starting point of the numerical solve (``'newton'``
         patterns only; closed forms use at most 3 polishing steps).
-    time_limit : float
-        Wall-time budget in s (positive, finite) of the numerical solve; when it runs
-        out the solutions found so far are returned.
+    time_limit : float, optional
+        Safety net in s (positive): past it the call raises
+        :class:`.errors.PlanningTimeout`. The work is bounded by ``seeds`` and
+        ``max_iterations``, never by the time left (default: no limit of its own; a
+        limit of the calling thread, :func:`.clock.safety_net`, still applies).
     seeds : int
         Number of deterministic starting points of the numerical solve (the first
         is the minimum-norm solution of the linear equations, the second the
@@ -453,7 +459,7 @@ def solve_minimal(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
         |b0| ≤ abnormal_tolerance · max(1, |p|∞, |q|∞) counts as b0 = 0.
     max_solutions : int, optional
         Stop the numerical solve once this many distinct solutions are found
-        (default: try every starting point within the time limit).
+        (default: try every starting point).
 
     Returns
     -------
@@ -482,23 +488,22 @@ def solve_minimal(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     goal = validate_point(q, flags, 'q')
     max_iterations = _check_positive_int(max_iterations, 'max_iterations')
     seeds = _check_positive_int(seeds, 'seeds')
-    time_limit = _check_positive_float(time_limit, 'time_limit', finite=True)
+    if time_limit is not None:
+        time_limit = _check_positive_float(time_limit, 'time_limit')
     tolerance = _check_positive_float(tolerance, 'tolerance', finite=True)
     abnormal_tolerance = _check_positive_float(abnormal_tolerance, 'abnormal_tolerance',
                                                finite=True)
     wanted = math.inf if max_solutions is None else _check_positive_int(max_solutions,
                                                                         'max_solutions')
-    deadline = search_clock() + time_limit
     # Overflows (huge KR points) surface as non-finite values, checked below.
-    with np.errstate(all='ignore'):
+    with np.errstate(all='ignore'), clock.safety_net(time_limit):
         return _solve_minimal(flags, start, goal, max_iterations, seeds, tolerance,
-                              abnormal_tolerance, wanted, deadline)
+                              abnormal_tolerance, wanted)
 
 
 def _solve_minimal(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray,
                    max_iterations: int, seeds: int, tolerance: float,
-                   abnormal_tolerance: float, wanted: float, deadline: float
-                   ) -> list[KRSolution]:
+                   abnormal_tolerance: float, wanted: float) -> list[KRSolution]:
     """Run steps 1–4 of :func:`solve_minimal` on validated inputs."""
     structure = _minimal_structure(flags)
 
@@ -534,7 +539,7 @@ def _solve_minimal(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray,
         candidates = [(a, 'quadratic') for a in roots]
     else:
         return _solve_newton(system, a_p, null, jac0, res0, max_iterations, seeds,
-                             tolerance, deadline, b0, wanted)
+                             tolerance, b0, wanted)
 
     # Step 4 (closed forms): polish by at most 3 Newton steps and check.
     found: list[tuple[np.ndarray, float, int]] = []
@@ -543,7 +548,7 @@ def _solve_minimal(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray,
         rel = system.relative(a)
         its = 0
         if rel > tolerance:
-            a, rel, its = _newton(system, a, 3, tolerance, math.inf)
+            a, rel, its = _newton(system, a, 3, tolerance)
         worst = max(worst, rel)
         if rel <= tolerance:
             found.append((a, rel, its))
@@ -578,12 +583,13 @@ def _deduplicate(found: list[tuple]) -> list[tuple]:
 
 def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.ndarray,
                   res0: np.ndarray, max_iterations: int, seeds: int, tolerance: float,
-                  deadline: float, b0: float, wanted: float) -> list[KRSolution]:
+                  b0: float, wanted: float) -> list[KRSolution]:
     """Newton's method from deterministic starting points on the linear equations' set."""
     # Starting points a = a_p + null @ s: s = 0 (minimum-norm solution of the linear
     # equations), the linearisation of the whole system at a = 0 projected onto the
     # affine set, then pseudo-random s of growing spread.
-    # The starts are generated lazily: ``seeds`` may be huge, the deadline bounds them.
+    # The starts are generated lazily: ``seeds`` may be huge, and a solve that finds
+    # ``wanted`` solutions stops early.
     def starts() -> Iterator[np.ndarray]:
         yield a_p
         try:
@@ -605,21 +611,18 @@ def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.n
     best = math.inf
     tried = 0
     for index, a in zip(range(seeds), starts()):
-        if search_clock() > deadline:
-            break
         tried += 1
-        a, rel, its = _newton(system, a, max_iterations, tolerance, deadline)
+        a, rel, its = _newton(system, a, max_iterations, tolerance)
         best = min(best, rel)
         if rel <= tolerance:
             found.append((a, rel, its, index))
             if len(_deduplicate(found)) >= wanted:
                 break
     if not found:
-        timed_out = search_clock() > deadline
         raise UnreachableError(
             f'numerical solve failed: no Newton start of {tried}/{seeds} reached the goal '
             f'within {max_iterations} iterations (best relative residual {best:.3g} > '
-            f'{tolerance:.3g})' + ('; time limit reached' if timed_out else ''))
+            f'{tolerance:.3g})')
     return [KRSolution(PolynomialControls(a, np.array([b0])), rel, f'newton-seed-{index}', its)
             for a, rel, its, index in _deduplicate(found)]
 
@@ -667,7 +670,7 @@ def reversed_controls(controls: PolynomialControls) -> PolynomialControls:
 
 def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
                    count: int = 4, attempts: int = 12, max_iterations: int = 120,
-                   tolerance: float = TOLERANCE, time_limit: float = 0.5
+                   tolerance: float = TOLERANCE, time_limit: float | None = None
                    ) -> list[MeetingPoint]:
     """Split p → q into two exact minimal segments that meet at an intermediate point.
 
@@ -681,7 +684,7 @@ def meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
 
 def iter_meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
                         count: int = 4, attempts: int = 12, max_iterations: int = 120,
-                        tolerance: float = TOLERANCE, time_limit: float = 0.5
+                        tolerance: float = TOLERANCE, time_limit: float | None = None
                         ) -> Iterator[MeetingPoint]:
     """Split p → q into two exact minimal segments that meet at an intermediate point.
 
@@ -707,10 +710,11 @@ def iter_meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
         Gauss–Newton steps per seed.
     tolerance : float
         Accepted relative residual of each segment.
-    time_limit : float
-        Wall-time budget in s, from the call: the time the caller spends between two
-        points counts too, so the search never runs past the call's time plus the
-        budget.
+    time_limit : float, optional
+        Safety net in s from the call (the time the caller spends between two points
+        counts too): past it the search raises :class:`.errors.PlanningTimeout`. The
+        work is bounded by ``attempts`` and ``max_iterations``, never by the time left
+        (a limit of the calling thread, :func:`.clock.safety_net`, applies too).
 
     Returns
     -------
@@ -731,14 +735,15 @@ def iter_meeting_points(singular: SingularLike, p: ArrayLike, q: ArrayLike, *,
     attempts = _check_positive_int(attempts, 'attempts')
     max_iterations = _check_positive_int(max_iterations, 'max_iterations')
     tolerance = _check_positive_float(tolerance, 'tolerance', finite=True)
-    deadline = search_clock() + _check_positive_float(time_limit, 'time_limit', finite=True)
+    limit = None if time_limit is None else _check_positive_float(time_limit, 'time_limit')
+    until = None if limit is None else clock.now() + limit
     return _meeting_search(flags, start, goal, count, attempts, max_iterations, tolerance,
-                           deadline)
+                           limit, until)
 
 
 def _meeting_search(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray, count: int,
-                    attempts: int, max_iterations: int, tolerance: float, deadline: float
-                    ) -> Iterator[MeetingPoint]:
+                    attempts: int, max_iterations: int, tolerance: float,
+                    limit: float | None, until: float | None) -> Iterator[MeetingPoint]:
     """Search of :func:`iter_meeting_points` on validated inputs (a generator)."""
     n = len(flags)
     m = n + 3  # coefficients of one minimal control: u1 (n + 2) and b0
@@ -783,7 +788,7 @@ def _meeting_search(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray
         # (A tenth of the tolerance: the second segment's end point is recomputed from
         # w, which adds its own rounding.)
         v, norm = _levenberg_marquardt(evaluate, v, root_w, max_iterations,
-                                       0.1 * tolerance * scale, deadline)
+                                       0.1 * tolerance * scale)
         if not norm <= 0.1 * tolerance * scale or not np.all(np.isfinite(v)):
             return None
         if min(abs(v[m - 1]), abs(v[2 * m - 1])) <= abnormal:
@@ -803,11 +808,12 @@ def _meeting_search(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray
         return MeetingPoint(w, first, second, residual)
 
     for k in range(attempts):
-        if search_clock() > deadline or len(found) >= count:
+        if len(found) >= count:
             break
-        # (The floating-point state is only changed around the attempt: a generator
-        # must not yield inside np.errstate, which would leak into the caller.)
-        with np.errstate(all='ignore'):
+        # (The floating-point state and the safety net are only changed around the
+        # attempt: a generator must not yield inside them, which would leak into the
+        # caller.)
+        with np.errstate(all='ignore'), clock.safety_net(limit, until):
             point = attempt(k)
         if point is None:
             continue
@@ -848,7 +854,8 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
     weights : array_like, shape (d1 + d2 + 2,), optional
         Positive weights of the minimum-norm metric (default all 1).
     time_limit : float, optional
-        Wall-time budget in s (default unbounded).
+        Safety net in s: past it the call raises :class:`.errors.PlanningTimeout`
+        (default: none of its own). The work is bounded by ``max_iterations``.
     undamped_steps : int
         Plain (undamped) minimum-norm Gauss–Newton steps tried first (≥ 0), for a guess
         already close to the solution: where J has singular values far below its largest
@@ -879,7 +886,7 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
             f'controls must be a PolynomialControls, got {type(controls).__name__}')
     max_iterations = _check_positive_int(max_iterations, 'max_iterations')
     tolerance = _check_positive_float(tolerance, 'tolerance')
-    deadline = search_clock() + _check_positive_float(time_limit, 'time_limit', True)
+    limit = None if time_limit is None else _check_positive_float(time_limit, 'time_limit')
     if not (isinstance(undamped_steps, int) and not isinstance(undamped_steps, bool)
             and undamped_steps >= 0):
         raise ConfigurationError(f'undamped_steps must be an integer >= 0, got '
@@ -916,14 +923,14 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
     # rule from the gain ratio ρ = actual / predicted decrease of ‖F‖².
     # Huge inputs overflow to non-finite values: the loop then stops and the
     # PlanningError below reports the residual.
-    with np.errstate(all='ignore'):
+    with np.errstate(all='ignore'), clock.safety_net(limit):
         norm = math.inf
         if undamped_steps:
             vec, norm = _gauss_newton(evaluate, vec, root_w, undamped_steps,
                                       tolerance * scale)
         if not norm <= tolerance * scale:
             vec, norm = _levenberg_marquardt(evaluate, vec, root_w, max_iterations,
-                                             tolerance * scale, deadline)
+                                             tolerance * scale)
     rel = norm / scale
     if not rel <= tolerance:
         raise PlanningError(
@@ -948,6 +955,7 @@ def _gauss_newton(evaluate: _Evaluation, vec: np.ndarray, root_w: np.ndarray, st
     for _ in range(steps):
         if best_norm <= target:
             break
+        spend()
         scaled = jac / root_w
         if not (np.all(np.isfinite(scaled)) and np.all(np.isfinite(res))):
             break
@@ -966,7 +974,7 @@ def _gauss_newton(evaluate: _Evaluation, vec: np.ndarray, root_w: np.ndarray, st
 
 def _levenberg_marquardt(evaluate: _Evaluation,
                          vec: np.ndarray, root_w: np.ndarray, max_iterations: int,
-                         target: float, deadline: float) -> tuple[np.ndarray, float]:
+                         target: float) -> tuple[np.ndarray, float]:
     """Step 1 of :func:`project_to_endpoint`: the last iterate and its max-norm residual."""
     size = vec.size
     res, jac, norm = evaluate(vec)
@@ -975,8 +983,10 @@ def _levenberg_marquardt(evaluate: _Evaluation,
     mu = 1e-6 * float(np.max(np.sum((jac / root_w) ** 2, axis=0)))
     growth = 2.0
     for _ in range(max_iterations):
-        if norm <= target or search_clock() > deadline:
+        if norm <= target:
             break
+        clock.check('a Gauss-Newton projection onto the end point')
+        spend()
         scaled = jac / root_w
         if not (math.isfinite(mu) and np.all(np.isfinite(scaled))
                 and np.all(np.isfinite(res))):
