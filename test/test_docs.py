@@ -45,12 +45,7 @@ _DIARY = re.compile('|'.join(DIARY), re.IGNORECASE)
 #: Sources whose cleaning their owner has still to commit: each is reported as an
 #: expected failure while it has diary phrases and checked like any other once it is
 #: clean (its entry then goes, so that the check keeps it clean).
-PENDING_CLEANUP = frozenset({
-    'trailer_planner_ros/cli.py',
-    'trailer_planner_ros/core/gentle.py',
-    'trailer_planner_ros/core/planner.py',
-    'trailer_planner_ros/core/solver.py',
-})
+PENDING_CLEANUP: frozenset = frozenset()
 
 SOURCES = sorted(str(path.relative_to(ROOT))
                  for path in (ROOT / 'trailer_planner_ros').rglob('*.py'))

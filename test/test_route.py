@@ -271,8 +271,8 @@ def test_a_costly_gentle_plan_gives_way_to_a_cheaper_route():
     assert result.reason.startswith('straightening route of ')
     threshold = f'{planner_module.ROUTE_COMPARISON_EFFORT:g}'
     match = re.search(rf'because the gentle plan \((.*)\) has effort {_NUMBER} \({_NUMBER} '
-                      rf'at 1 s, more than {threshold}\); the route has effort {_NUMBER}$',
-                      result.reason)
+                      rf'on the unit model at 1 s, more than {threshold}\); the route has '
+                      rf'effort {_NUMBER}$', result.reason)
     assert match is not None, result.reason
     assert match.group(1) == first.reason
     assert float(match.group(2)) == pytest.approx(first.effort, rel=1e-3)
@@ -299,7 +299,8 @@ def test_one_trailer_compares_with_the_route_from_a_lower_effort():
             < planner_module.ROUTE_COMPARISON_EFFORT)
     result = plan(start, goal, mode='gentle', duration=1.0)
     threshold = f'{planner_module.ROUTE_COMPARISON_EFFORT_ONE_TRAILER:g}'
-    assert f'at 1 s, more than {threshold}); the route has effort' in result.reason
+    assert (f'on the unit model at 1 s, more than {threshold}); the route has effort'
+            in result.reason)
     assert result.effort < 0.5 * first.effort
     trajectory = execute(result, closed_loop=True, rtol=1e-12, atol=1e-12)
     assert configuration_error(trajectory.final, goal) <= 1e-7
@@ -353,7 +354,7 @@ def test_the_gentle_comparison_keeps_the_plan_of_less_effort(monkeypatch, factor
     _stand_in_route(monkeypatch, factor, asked)
     result = plan(*_FIGURE_1, mode='gentle', duration=1.0, time_warp=False)
     assert asked == [f'the gentle plan ({first.reason}) has effort {first.effort:.4g} '
-                     f'({first.effort:.4g} at 1 s, more than 0)']
+                     f'({first.effort:.4g} on the unit model at 1 s, more than 0)']
     if kept == 'first':
         assert result.reason == first.reason
         assert result.effort == first.effort
@@ -374,7 +375,8 @@ def test_the_comparison_threshold_is_on_the_effort_at_one_second(monkeypatch, du
     _stand_in_route(monkeypatch, 0.5, asked)
     result = plan(*_FIGURE_1, mode='gentle', duration=duration, time_warp=False)
     assert asked == [f'the gentle plan ({first.reason}) has effort {first.effort:.4g} '
-                     f'({at_one_second:.4g} at 1 s, more than {0.5 * at_one_second:g})']
+                     f'({at_one_second:.4g} on the unit model at 1 s, more than '
+                     f'{0.5 * at_one_second:g})']
     assert result.effort == pytest.approx(0.5 * first.effort, rel=1e-12)
     assert result.duration == pytest.approx(duration, rel=1e-12)
 

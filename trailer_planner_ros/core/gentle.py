@@ -1,4 +1,4 @@
-"""Gentle plans: low car-command effort among the exact polynomial solutions (issue 3).
+"""Gentle plans: low car-command effort among the exact polynomial solutions.
 
 The minimal plan of paper §4–5 has exactly as many coefficients as end conditions and
 its commands can be violent: at T = 1 the car's yaw rate in the paper's Figure 1

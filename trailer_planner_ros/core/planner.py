@@ -1,4 +1,4 @@
-"""Exact motion planning of the n-trailer through the singular locus (paper §4–5, issue 3).
+"""Exact motion planning of the n-trailer through the singular locus (paper §4–5).
 
 ``plan(start, goal)`` returns a :class:`.plan.Plan` whose open-loop commands steer the
 trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
@@ -113,19 +113,15 @@ GOAL_TOLERANCE = 1e-9
 #: Smallest chart margin a minimal-mode path may have anywhere.
 _MARGIN_FLOOR = 1e-6
 #: Smallest chart margin a path may have between its end points; below it the inverse
-#: feedback is so ill-conditioned that a closed loop misses the goal (on the random
-#: benchmark, plans below 1e-3 missed it by more than 1e-7 in 86 of 105 cases). A path
-#: whose own end points lie closer to the boundary is held to half their margin.
+#: feedback is so ill-conditioned that a closed loop misses the goal (docs/tuning.md). A
+#: path whose own end points lie closer to the boundary is held to half their margin.
 ACCEPT_MARGIN = 1e-3
 
 #: Largest accepted closed-loop gain of a segment: a perturbation of 1e-12 (the
-#: tolerance of the closed-loop checks of issue 3) may grow to at most 1e-7 (their
-#: bound) by the segment's end.
-#: On the 500-pair benchmark each of the 23 plans whose closed loop (DOP853, rtol = atol
-#: = 1e-12) missed 1e-7 had a gain of at least 2.2e5; of 30 sampled plans that reached
-#: the goal, the largest gain was 1.8e5. (Products over a chain are not bounded: on 10
-#: chains refused for products of 1.3e5 to 8e7, all of them with every segment below
-#: the bound, the re-anchored closed loop reached the goal within 7e-12 to 2.5e-9.)
+#: integrator's tolerance in the closed-loop checks) may grow to at most 1e-7 (their
+#: bound) by the segment's end. The bound is per segment: the closed loop re-anchors
+#: every segment at its start, so gains do not multiply along a chain
+#: (docs/tuning.md).
 MAX_CLOSED_LOOP_GAIN = 1e5
 
 #: Travel between the straightening route's way points, in hitch lengths.
@@ -133,18 +129,14 @@ _ROUTE_STEP = 0.5
 #: Largest hitch angle (rad) of a train the straightening route counts as straight.
 _ROUTE_STRAIGHT = 0.05
 #: Steering gains of the straightening law (:class:`.route.MeanHeading`) the route is
-#: tried with, in order, each one only after the route under the previous one failed.
-#: The 500-pair benchmark at the default gain alone left four five-trailer pairs
-#: unplanned (159, 199, 229, 289: motion pieces where the car's first swing passes
-#: ±π/2 next to a chart boundary, or a closed loop too sensitive); gain 3 planned 199,
-#: 229 and 289, gain 10 planned 159 (gain 8 planned only 229; on 159, gains 2, 4 and 6
-#: failed too). A gain is only tried where the route under the ones before it failed,
-#: so the plans the default gain finds are unchanged.
+#: tried with, in order, each one only after the route under the previous one failed
+#: (a stiffer law swings the car through other configurations, away from a chart
+#: boundary that the default gain's first swing grazes); so the plans the default gain
+#: finds are unchanged by the others (docs/tuning.md).
 _ROUTE_GAINS = (STEERING_GAIN, 3.0, 10.0)
 #: Chebyshev points and degree of the fit of a forward motion's KR controls, and most
-#: Gauss–Newton steps of its correction onto the exact end point. Degrees 10, 12 and 16
-#: made the same 79 of 120 five-trailer pieces exact (before the plain Gauss–Newton
-#: steps, which raised degree 16 to 107); 12 keeps the quadratures' degrees lower.
+#: Gauss–Newton steps of its correction onto the exact end point (degree 12: the lowest
+#: that makes as many pieces exact as higher ones, docs/tuning.md).
 _MOTION_NODES = 40
 _MOTION_DEGREE = 12
 _MOTION_ITERATIONS = 40
@@ -156,25 +148,22 @@ _MOTION_SAMPLES = 65
 #: Relative end-point residual first tried for the piece that ends at the goal.
 _MOTION_END_TOLERANCE = 1e-14
 #: Relative end-point residual a motion piece is held to where 1e-12 is below the
-#: rounding of its quadratures (stalls between 1.7e-12 and 8.2e-11 in five-trailer
-#: routes of the 500-pair benchmark): such a piece is kept only where its end, mapped
-#: back by ψ, lies within _PIECE_END_TOLERANCE of the span's end configuration.
+#: rounding of its quadratures (long five-trailer pieces): such a piece is kept only
+#: where its end, mapped back by ψ, lies within _PIECE_END_TOLERANCE of the span's end
+#: configuration.
 _MOTION_FALLBACK_TOLERANCE = 1e-10
 #: The middle of the route (:func:`_route_middle`): travel between way points of the
 #: start's train driven onto the goal's line (hitch lengths), how close to the line it
 #: must get (m and rad), and how far behind the goal's train it is joined to it (hitch
-#: lengths; one span). Measured for five trailers: the join plans in one or two segments
-#: at 1e-4 to 1e-2 off the line and 1 to 4 hitch lengths, in one at 4.
+#: lengths; one span, which the minimal solve plans in one or two segments).
 _TRACK_STEP = 2.0
 _TRACK_TOLERANCE = 1e-2
 _JOIN_DISTANCE = 4.0
 #: The gentle mode's middle of the route (:func:`_gentle_middle`): the most trailers it
 #: is tried for (the most spans of its chain are the budget's ``gentle_middle_spans``).
-#: The tracked middle drives 25 to 51 hitch lengths for three and four trailers
-#: (compare.py), while the straightened trains are a few hitch lengths apart: on 12
-#: four-trailer cases of compare.py a gentle middle halved the route's effort or better
-#: in 6 (e.g. 3440 -> 548) and left 6 unchanged, at 0.5 to 3.7 s more CPU; on 6
-#: five-trailer pairs of the 500-pair benchmark it changed no plan, at 3 to 4 s more.
+#: The tracked middle drives tens of hitch lengths while the straightened trains are a
+#: few hitch lengths apart; from five trailers on the gentle middle rarely plans
+#: (docs/tuning.md).
 _GENTLE_MIDDLE_TRAILERS = 4
 #: Largest distance (m, rad, unit model) of the straightening route's last piece's end
 #: from the goal before a correcting segment is tried (:func:`_plan_route` Step 4): a
@@ -506,9 +495,8 @@ def _plan_in_chart_checked(chart: Chart, za: np.ndarray, zb: np.ndarray, mode: s
     # The gentle mode makes its own seeds exact and uses the fixed via points. The
     # minimal mode tries them first where its solve is a closed form (cheap), then
     # meeting points; where its solve is numerical it uses meeting points only: the
-    # halves at fixed via points rarely have real solutions (in a one-off trial, a
-    # total-degree homotopy found none for any of 30 such solves that failed on the
-    # comparison's n = 3 cases), and each failure costs a full Newton search.
+    # halves at fixed via points rarely have real solutions, and each failure costs a
+    # full Newton search (docs/tuning.md).
     numerical = minimal_structure(flags).method == 'newton'
     use_via = mode != 'minimal' or not numerical
     Known = tuple[PolynomialControls, ...]
@@ -855,7 +843,8 @@ def _gentle_middle(a: np.ndarray, b: np.ndarray, hitch_length: float, budget: Se
     return pieces
 
 
-def _effort_at_one_second(pieces: list[_Piece], hitch_length: float) -> float:
+def _effort_at_one_second(pieces: list[_Piece], hitch_length: float, warp: bool = True
+                          ) -> float:
     """Return the effort ∫(v1² + v2²) dt of the pieces timed to 1 s in all (step 6).
 
     Warped (:func:`.timing.time_scaling`), as the gentle mode times its plans by default (so
@@ -863,7 +852,7 @@ def _effort_at_one_second(pieces: list[_Piece], hitch_length: float) -> float:
     inf where it cannot be evaluated (a path that overflows).
     """
     try:
-        return _time_scaling(pieces, hitch_length, 1.0, None, None, warp=True)[1]
+        return _time_scaling(pieces, hitch_length, 1.0, None, None, warp=warp)[1]
     except (TrailerPlannerError, np.linalg.LinAlgError):
         return math.inf
 
@@ -972,10 +961,9 @@ def _plan_forward_span(a: np.ndarray, b: np.ndarray, distance: float, reverse: b
     span is halved at the true midpoint of the motion (not of the straight line, which
     is no motion), at most ``splits`` times in depth. A piece at the greatest depth whose
     motion fails is planned like a chain's span (minimal solve, via and meeting points);
-    where that fails too, the whole span fails. (The longer spans above it were planned
-    like a chain's span too until the halves had failed: in 74 benchmark pairs that
-    rescued none of 70 such spans, at 0.7 s each for five trailers, while 2 of 16 pieces
-    at the greatest depth were rescued.)
+    where that fails too, the whole span fails. (Only the deepest pieces fall back on
+    the chain's planning: for the longer spans above them it costs much and rescues
+    little, docs/tuning.md.)
     ``exact_end``: the span ends at the plan's goal (see :func:`_motion_piece`).
     """
     try:
@@ -1080,7 +1068,7 @@ def _motion_piece(a: np.ndarray, b: np.ndarray, distance: float, reverse: bool,
     if verify:
         # The end in configurations: ψ can be steep at zb (see _plan_route Step 4); a
         # shorter piece (the span halved) ends elsewhere in KR coordinates and may
-        # round less (it did on five-trailer pair 429 of the benchmark).
+        # round less.
         miss = _end_miss(chart, trajectory, zb)
         if miss > _PIECE_END_TOLERANCE:
             # (miss is inf where ψ overflows at the piece's KR end)
@@ -1157,23 +1145,13 @@ def _plan_span(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
 
 
 # -- time scaling and the gentle mode's comparison ------------------------------------------
-#: Effort of a gentle plan found in the charts (one chart or a chain), at a duration of
-#: 1 s (its effort times its duration, which time scaling leaves unchanged), above which
-#: the gentle mode plans the straightening route too and keeps the plan of less effort.
-#: Before the route's gentle middle (:func:`_gentle_middle`) no route plan of the
-#: 500-pair benchmark cost less than 959 at T = 1 s, and the threshold was 1000; with it,
-#: the least route efforts in compare.py were 289, 248 and 447 for two, three and four
-#: trailers, and on six three-trailer plans from the charts of 375 to 653 the route cost
-#: less in three (653 -> 361, 465 -> 312, 375 -> 268) and more in three (435 -> 844,
-#: 475 -> 3683, 457 -> 902).
+#: Effort of a gentle plan found in the charts (one chart or a chain) on the unit model
+#: (hitch length 1, so the threshold is dimensionless) at a duration of 1 s, above which
+#: the gentle mode plans the straightening route too and keeps the plan of less effort:
+#: below it the route, which drives tens of hitch lengths, rarely costs less
+#: (docs/tuning.md).
 ROUTE_COMPARISON_EFFORT = 250.0
-#: The same threshold for one trailer, whose route is short and cheap to plan (about
-#: 0.3 s of CPU against seconds from three trailers on). On the 100 one-trailer pairs
-#: of the 500-pair benchmark (median effort 23), 60 instead of 250 found a cheaper
-#: route for 9 plans (141 -> 27, 102 -> 38, 111 -> 45 among them) and cost 9 % more
-#: CPU (the two thresholds one after the other); 0 found 14 for 2.6 times the CPU. For
-#: two trailers 100 found 10 cheaper plans, by 1 to 42 % (median 16 %), for 33 % more
-#: CPU, and 250 stays.
+#: The same threshold for one trailer, whose route is short and cheap to plan.
 ROUTE_COMPARISON_EFFORT_ONE_TRAILER = 60.0
 
 
@@ -1193,7 +1171,9 @@ def _compare_with_route(
     is warped; the efforts compared are those of :func:`.timing.time_scaling`, as each plan
     will be timed (∫(v1² + v2²) dt at
     each plan's own duration: with velocity limits the longer plan is also the slower
-    one). A plan whose effort times duration is at most :data:`ROUTE_COMPARISON_EFFORT`
+    one). A plan whose effort on the unit model timed to 1 s (:func:`_effort_at_one_second`
+    with hitch length 1: a dimensionless figure, the same for every hitch length and
+    timing) is at most :data:`ROUTE_COMPARISON_EFFORT`
     (:data:`ROUTE_COMPARISON_EFFORT_ONE_TRAILER` for one trailer) is returned at once.
     Otherwise the straightening route is planned too (:func:`_route_with_gains`), and
     the plan of less effort is returned, the route's with a reason that gives both
@@ -1202,10 +1182,10 @@ def _compare_with_route(
     while its own time scaling does not; a :class:`PlanningTimeout` is never caught.
     """
     try:
-        durations, effort, _ = _time_scaling(pieces, hitch_length, *timing, warp)
+        effort = _time_scaling(pieces, hitch_length, *timing, warp)[1]
     except UnreachableError:
         return pieces, reason  # the plan's own time scaling reports it
-    at_one_second = effort * sum(durations)
+    at_one_second = _effort_at_one_second(pieces, 1.0, warp)
     threshold = _route_comparison_effort(len(za) - 3)
     if not at_one_second > threshold:
         return pieces, reason
@@ -1213,7 +1193,7 @@ def _compare_with_route(
         route_pieces, route_reason = _route_with_gains(
             za, zb, 'gentle', hitch_length, budget, allow_fold,
             f'the gentle plan ({_short(reason, 120)}) has effort {effort:.4g} '
-            f'({at_one_second:.4g} at 1 s, more than {threshold:g})')
+            f'({at_one_second:.4g} on the unit model at 1 s, more than {threshold:g})')
         route_effort = _time_scaling(route_pieces, hitch_length, *timing, warp)[1]
     except PlanningTimeout:
         raise

@@ -768,9 +768,8 @@ def _meeting_search(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray
     offsets = (0.0, 2.0, -2.0, 0.5, -0.5, 4.0, -4.0)
     abnormal = 1e-9 * scale  # solve_minimal's default abnormal threshold
     # The two constants weigh 100 times more in the minimum-norm metric: steps then
-    # keep them near their seeds and bend u1 instead (in a one-off trial on random
-    # refused goals of the n = 3 car-singular patterns this converged from 12 seeds
-    # for 21 of 24 goals, against 7 of 24 with equal weights).
+    # keep them near their seeds and bend u1 instead, which converges far more often
+    # (docs/tuning.md).
     root_w = np.ones(2 * m)
     root_w[[m - 1, 2 * m - 1]] = 10.0
     rng = np.random.default_rng(_MEETING_SEED)
@@ -861,9 +860,8 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
         already close to the solution: where J has singular values far below its largest
         (1e-8 against 1 along the forward motions of :func:`.planner._motion_piece`),
         the damping keeps the residual in their directions for tens of steps, while the
-        plain steps converge quadratically (measured: 3e-9 to 1e-16 in three steps). The
-        best of them is kept when it meets the tolerance, else the damped iteration
-        starts from it.
+        plain steps converge quadratically. The best of them is kept when it meets the
+        tolerance, else the damped iteration starts from it.
 
     Returns
     -------
