@@ -1,16 +1,20 @@
 """The 500 seeded random start/goal pairs, planned and executed in closed loop.
 
 Run: ``python bench/bench_random_pairs.py [--pairs 500] [--jobs 2] [--mode gentle]
-[--time-limit 10] [--retry-limit 60] [--out bench/results/random_pairs]``.
+[--budget default] [--compare OTHER.json] [--out bench/results/random_pairs]``.
 
 Pairs as in ``bench_planner.random_case``: n = 1..5 in turn, ξ in [−1, 1]², θ0 in
 [−1, 1], hitch angles in [−2, 2], every fourth pair with one joint exactly on the
 singular locus (±π/2) at the start or at the goal; T = 1 s, L = 1 m. Each pair is
-planned (``plan(..., duration=1)``), then executed in closed loop on the original
+planned (``plan(..., duration=1)`` with the default search budget and time limit, as
+the CLI and the node), then executed in closed loop on the original
 trailer equations (:func:`execute`, DOP853, rtol = atol = 1e-12). Reported per n: pairs
 planned, the error that made the others fail, the closed-loop final error distribution
 (max over coordinates, angles modulo 2π), segment counts, the smallest chart margin and
-the planning CPU time. A plan that misses the bound is executed once more as a
+the planning CPU time and the search steps. Every pair's record keeps its plan's digest
+(:meth:`Plan.digest`): ``--compare OTHER.json`` counts the pairs whose plan differs
+from another run's (the same code on another machine, or under load: none should).
+A plan that misses the bound is executed once more as a
 reference, with rtol = atol = 1e-13 and steps of at most 1 ms: where that run reaches
 the goal, the miss is the integrator's (its error estimate underrates the closed loop's
 sensitivity near a chart boundary), not the plan's. With ``--retry-limit S`` every pair
@@ -42,7 +46,8 @@ import numpy as np  # noqa: E402
 
 from bench_planner import random_case  # noqa: E402
 import report  # noqa: E402  (bench/report.py)
-from trailer_planner_ros.core import TrailerPlannerError, execute, plan  # noqa: E402
+from trailer_planner_ros.core import (TIME_LIMIT, TrailerPlannerError, execute,  # noqa: E402
+                                      plan)
 from trailer_planner_ros.core.planner import configuration_error  # noqa: E402
 
 MAX_TRAILERS = 5
@@ -71,7 +76,8 @@ def _error(final: np.ndarray, goal: list) -> float:
     return configuration_error(np.asarray(final, dtype=float), np.asarray(goal, dtype=float))
 
 
-def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int = 8) -> dict:
+def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int | None = None,
+             budget: str = 'default') -> dict:
     """Plan and execute one pair; return its record."""
     warnings.filterwarnings('ignore')
     index, n, singular, start, goal = case
@@ -80,7 +86,7 @@ def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int = 8) -> 
     began = time.process_time()
     try:
         result = plan(start, goal, mode=mode, duration=1.0, time_limit=time_limit,
-                      max_charts=max_charts)
+                      max_charts=max_charts, budget=budget)
     except TrailerPlannerError as exc:
         # The start and the end of a long reason: why a chain was needed, and where the
         # last attempt (the straightening route) failed.
@@ -91,7 +97,8 @@ def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int = 8) -> 
         return record
     record.update(planned=True, cpu_s=time.process_time() - began,
                   segments=len(result.segments), margin=float(result.min_chart_margin),
-                  effort=float(result.effort))
+                  effort=float(result.effort), steps=result.search_steps,
+                  digest=result.digest())
     try:
         final = execute(result).final
         record['final_error'] = _error(final, goal)
@@ -185,7 +192,11 @@ def main() -> int:
     parser.add_argument('--pairs', type=int, default=500)
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--mode', default='gentle')
-    parser.add_argument('--time-limit', type=float, default=10.0)
+    parser.add_argument('--time-limit', type=float, default=TIME_LIMIT,
+                        help='safety net per plan (s)')
+    parser.add_argument('--budget', default='default', help='search budget preset')
+    parser.add_argument('--compare', default=None,
+                        help='another run\'s JSON: count the pairs whose plan differs')
     parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
                                                       'random_pairs'))
     parser.add_argument('--retry-limit', type=float, default=None,
@@ -226,7 +237,8 @@ def main() -> int:
     cases = pairs(args.pairs)
     started = time.monotonic()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(run_pair, case, args.mode, args.time_limit) for case in cases]
+        futures = [pool.submit(run_pair, case, args.mode, args.time_limit, None, args.budget)
+                   for case in cases]
         records = []
         for k, future in enumerate(futures):
             records.append(future.result())
@@ -245,9 +257,23 @@ def main() -> int:
                     retry.pop(key)
                 records[k]['retry'] = retry
     text = table(records, args.mode, args.jobs, time.monotonic() - started)
+    if args.compare:
+        text += compare_runs(records, load(args.compare)[0], args.compare)
     print(text)
     save(args.out + '.json', records, text, machine)
     return 0
+
+
+def compare_runs(records: list, other: list, name: str) -> str:
+    """Return a line counting the pairs planned differently from ``other``'s run."""
+    theirs = {r['index']: r for r in other}
+    common = [r for r in records if r['index'] in theirs]
+    differ = [r['index'] for r in common
+              if (r.get('digest'), r['planned']) != (theirs[r['index']].get('digest'),
+                                                     theirs[r['index']]['planned'])]
+    listed = f' (pairs {", ".join(map(str, differ[:20]))})' if differ else ''
+    return (f'\nCompared with {os.path.basename(name)}: {len(differ)} of {len(common)} '
+            f'plans differ{listed}.\n')
 
 
 def load(path: str) -> tuple[list, str]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import hashlib
 import math
 from typing import Any
 
@@ -236,6 +237,34 @@ class Plan:
             t[-1] = self.duration
         v1, v2 = self.commands(t)
         return Samples(t, self.configuration(t), v1, v2)
+
+    def digest(self) -> str:
+        """Return a hex digest of everything that defines the plan's motion, to the bit.
+
+        Every segment's chart (pattern and base point), KR start point and controls,
+        timing, time warp, reason and method, and the plan's effort, reason, gain and
+        margin; not the planning time. Two calls with the same request and budget give
+        the same digest on any machine (:mod:`.budget`).
+        """
+        digest = hashlib.sha256()
+
+        def add(*values: Any) -> None:
+            for value in values:
+                if isinstance(value, (str, tuple)) or not isinstance(
+                        value, (float, int, np.floating, np.ndarray)):
+                    digest.update(str(value).encode())
+                else:
+                    digest.update(np.ascontiguousarray(value, dtype=np.float64).tobytes())
+
+        for segment in self.segments:
+            trajectory = segment.trajectory
+            add(segment.chart.pattern, segment.chart.base, trajectory.start,
+                trajectory.controls.vector, segment.t_start, segment.duration,
+                segment.reason, segment.method)
+            if segment.warp is not None:
+                add(segment.warp.tau, segment.warp.s, segment.warp.slope)
+        add(self.effort, self.reason, self.closed_loop_gain, self.min_chart_margin)
+        return digest.hexdigest()
 
     def to_dict(self) -> dict:
         """Return a JSON-able summary (see msg_schemas/ for its schema)."""
