@@ -1,4 +1,4 @@
-"""ROS benchmarks: ``~/plan`` round trip from another process, and cmd_vel timing.
+"""ROS benchmarks: ~/plan round trip, cmd_vel timing, final error, cancel, idle CPU.
 
 Starts ``trailer_simulator`` and ``trailer_planner`` as separate processes (console
 scripts, else ``python -m``) and measures from this process:
@@ -12,16 +12,29 @@ scripts, else ``python -m``) and measures from this process:
   that starts the new plan left out), |interval − 10 ms| p50/p99/max, and the same for
   the header stamps;
 * optionally (``--rates``) the final configuration error of the paper's Figure 1
-  executed at several command rates, in lock-step simulated time.
+  (gentle, at 1 m/s and 1 rad/s) executed at several command rates, in lock-step
+  simulated time: one pass (``goal_tolerance`` 0) and with the default final
+  corrections, their number, how long the vehicle moved, and how far the last
+  trailer's axle went from the goal after the first plan's duration (during the
+  corrections);
+* optionally (``--real-time``) the same at 100 Hz in real time: the simulator's
+  defaults (its /clock at real_time_factor 1, 1 ms step, 50 ms measurement delay),
+  also the error at the plan's duration + 3 s;
+* optionally (``--cancel-trials``) ~/cancel sent 1 s after ~/plan while the planning
+  worker is held back by the test-only planning delay (3 s): the moving cmd_vel
+  messages received after the cancel's answer (for 6 s), which should be none;
+* optionally (``--idle-seconds``) the CPU time of both nodes, idle with no goal (the
+  simulator with its defaults), as a percentage of one core.
 
 For the round trip and the cmd_vel timing the simulator runs on its node clock (no
 ``/clock``) and steps every ``--simulator-step`` s (default 0.01: one step a command
 period). Its default step, 1 ms, is for simulated time; it is a 1 kHz Python loop that
-takes a good part of one of this machine's two cores from the planner: measured, the
-round trip's planning went from 7.6 ms to 12.7 ms with it (``--simulator-step 0.001``).
+takes a good part of one of this machine's two cores from the planner.
 
 Run it under ``scripts/ros_env.sh`` (own ROS domain), e.g.
-``bash -c '. scripts/ros_env.sh && .venv/bin/python bench/bench_ros.py'``.
+``bash -c '. scripts/ros_env.sh && .venv/bin/python bench/bench_ros.py --rates 20 50 100
+200 --real-time --cancel-trials 3 --idle-seconds 10'``; it writes its tables with their
+report to ``bench/results/bench_ros.json``.
 """
 
 from __future__ import annotations
@@ -30,18 +43,20 @@ import argparse
 import json
 import math
 import os
+import re
 from pathlib import Path
 import signal
 import subprocess
 import sys
 import tempfile
 import time
-from typing import Callable, List
+from typing import Callable, List, Optional
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / 'bench'))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
 _TMP = tempfile.mkdtemp(prefix='bench_ros_')
@@ -54,6 +69,9 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import TwistStamped  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
+
+import report  # noqa: E402  (bench/report.py)
+from trailer_planner_ros.planning_process import DELAY_VARIABLE  # noqa: E402
 
 FIGURE1 = [0.0, 0.0, 0.0, 0.0, math.pi / 4]
 GOAL = [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4]
@@ -69,11 +87,13 @@ def command(executable: str, module: str) -> List[str]:
 class Pair:
     """Simulator and planner processes in one namespace, ended by id."""
 
-    def __init__(self, ns: str, planner: List[str], simulator: List[str]) -> None:
-        env = dict(os.environ)
+    def __init__(self, ns: str, planner: List[str], simulator: List[str],
+                 env: Optional[dict] = None) -> None:
+        env = dict(os.environ, **(env or {}))
         env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT),
                                                           env.get('PYTHONPATH')]))
-        self.logs = [open(os.path.join(_TMP, f'{n}.log'), 'w') for n in ('sim', 'plan')]
+        self.logs = [open(os.path.join(_TMP, f'{ns.strip("/")}_{n}.log'), 'w')
+                     for n in ('sim', 'plan')]
         self.children = [
             subprocess.Popen(command('trailer_simulator', 'trailer_planner_ros.simulator_node')
                              + ['--ros-args', '-r', f'__ns:={ns}'] + simulator,
@@ -234,6 +254,90 @@ def jitter(node, executor, seconds: float, step: float) -> dict:
         pair.close()
 
 
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _log_figures(path: str) -> dict:
+    """Read the planner's last 'maneuver done' line: final error and corrections."""
+    found: dict = {}
+    with open(path, encoding='utf-8', errors='replace') as handle:
+        for line in handle:
+            match = re.search(r'maneuver done: measured final error (\S+) \(m, rad\) after '
+                              r'(\d+) replans \((\d+) final corrections\)', line)
+            if match:
+                found = {'logged_final_error': float(match.group(1)),
+                         'replans': int(match.group(2)),
+                         'corrections': int(match.group(3))}
+    return found
+
+
+def figure_1(node, executor, ns: str, planner: dict, simulator: dict,
+             timeout_factor: float) -> dict:
+    """Execute Figure 1 once and measure its end (see :func:`rate_errors`).
+
+    Returns the final error, the time from the first moving command to the last one
+    (the node's clock: simulated time), the error at the plan's duration + 3 s after
+    the first moving command, the corrections and replans the planner logged, and the
+    largest distance of the last trailer's axle (x, y) from the goal's after the first
+    plan's duration (during the corrections).
+    """
+    pair = Pair(ns, params(dict({'goal': GOAL, 'use_sim_time': True}, **planner)),
+                params(dict({'initial_configuration': FIGURE1}, **simulator)))
+    try:
+        plan = node.create_client(Trigger, f'{ns}/trailer_planner/plan')
+        configs: list = []
+        commands: list = []
+        status: list = []
+        node.create_subscription(JointState, f'{ns}/configuration', configs.append, 100)
+        node.create_subscription(TwistStamped, f'{ns}/cmd_vel', commands.append, 100)
+        node.create_subscription(DiagnosticArray, f'{ns}/status', status.append, 10)
+        node.create_subscription(DiagnosticArray, '/diagnostics',
+                                 lambda msg: status.append(msg) if any(
+                                     ns in s.name for s in msg.status) else None, 10)
+        assert plan.wait_for_service(timeout_sec=30)
+        assert spin_until(executor, lambda: bool(configs), 30)
+        response = first_plan(executor, plan)
+        assert response is not None and response.success, response
+        duration = float(json.loads(response.message)['duration'])
+
+        def state() -> str:
+            for msg in reversed(status):
+                for entry in msg.status:
+                    if 'execution' in entry.name or entry.message in ('done', 'failed'):
+                        return entry.message
+            return ''
+
+        def finished() -> bool:
+            return state() in ('done', 'failed') and bool(commands) \
+                and commands[-1].twist.linear.x == 0.0 \
+                and _stamp(configs[-1]) > _stamp(commands[-1]) + 0.05
+
+        started = time.monotonic()
+        spin_until(executor, finished, timeout_factor * duration + 60)
+        moving = [c for c in commands if c.twist.linear.x or c.twist.angular.z]
+        t0 = _stamp(moving[0]) if moving else math.nan
+        goal = np.array(GOAL)
+
+        def error(msg) -> float:
+            return float(np.max(np.abs(np.array(msg.position) - goal)))
+
+        by = [c for c in configs if _stamp(c) <= t0 + duration + 3.0]
+        late = [c for c in configs if _stamp(c) > t0 + duration]
+        axle = max((float(np.hypot(*(np.array(c.position[:2]) - goal[:2]))) for c in late),
+                   default=math.nan)
+        out = {'final_error': error(configs[-1]), 'first_plan_duration_s': duration,
+               'state': state(),
+               'moving_s': (_stamp(moving[-1]) - t0) if moving else math.nan,
+               'error_at_duration_plus_3s': error(by[-1]) if by else math.nan,
+               'axle_from_goal_after_first_plan_m': axle,
+               'wall_s': time.monotonic() - started}
+    finally:
+        pair.close()
+    out.update(_log_figures(pair.logs[1].name))
+    return out
+
+
 def rate_errors(node, executor, rates: List[float]) -> list:
     """Measure the final error of Figure 1 at each command rate (lock-step time).
 
@@ -243,48 +347,178 @@ def rate_errors(node, executor, rates: List[float]) -> list:
     out = []
     for rate, tolerance in [(r, t) for r in rates for t in (0.0, 1e-4)]:
         ns = f'/bench_rate_{int(rate)}_{int(tolerance > 0)}'
-        pair = Pair(ns, params({'goal': GOAL, 'use_sim_time': True, 'command_rate': rate,
-                                'stale_timeout': 2.0, 'goal_tolerance': tolerance}),
-                    params({'initial_configuration': FIGURE1, 'real_time_factor': 20.0,
-                            'lockstep_period': 1.0 / rate}))
-        try:
-            plan = node.create_client(Trigger, f'{ns}/trailer_planner/plan')
-            configs: list = []
-            commands: list = []
-            node.create_subscription(JointState, f'{ns}/configuration', configs.append, 10)
-            node.create_subscription(TwistStamped, f'{ns}/cmd_vel', commands.append, 100)
-            assert plan.wait_for_service(timeout_sec=30)
-            assert spin_until(executor, lambda: bool(configs), 30)
-            response = first_plan(executor, plan)
-            assert response is not None and response.success, response
-            duration = json.loads(response.message)['duration']
+        row = figure_1(node, executor, ns,
+                       {'command_rate': rate, 'stale_timeout': 2.0,
+                        'goal_tolerance': tolerance},
+                       {'real_time_factor': 20.0, 'lockstep_period': 1.0 / rate}, 20)
+        row.update({'rate_hz': rate, 'goal_tolerance': tolerance})
+        out.append(row)
+        print(f'  {rate:g} Hz, goal_tolerance {tolerance:g}: final error '
+              f'{row["final_error"]:.3g}', file=sys.stderr, flush=True)
+    return out
 
-            def stamp(msg) -> float:
-                return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
-            status: list = []
-            node.create_subscription(DiagnosticArray, f'{ns}/status', status.append, 10)
+def real_time(node, executor) -> list:
+    """Figure 1 at 100 Hz in real time (the simulator's clock at real_time_factor 1).
 
-            def finished() -> bool:
-                return bool(status) and status[-1].status[0].message in ('done', 'failed') \
-                    and bool(commands) and commands[-1].twist.linear.x == 0.0 \
-                    and stamp(configs[-1]) > stamp(commands[-1]) + 0.05
+    Once with ``goal_tolerance`` 0 (one pass) and once with the node's defaults.
+    """
+    out = []
+    for tolerance in (0.0, None):
+        planner = {'command_rate': 100.0}
+        if tolerance is not None:
+            planner['goal_tolerance'] = tolerance
+        row = figure_1(node, executor, f'/bench_real_{int(tolerance is None)}', planner,
+                       {}, 3)
+        row['goal_tolerance'] = 'default' if tolerance is None else tolerance
+        out.append(row)
+        print(f'  real time, goal_tolerance {row["goal_tolerance"]}: final error '
+              f'{row["final_error"]:.3g}', file=sys.stderr, flush=True)
+    return out
 
-            started = time.monotonic()
-            spin_until(executor, finished, 20 * duration + 60)
-            error = float(np.max(np.abs(np.array(configs[-1].position) - np.array(GOAL))))
-            out.append({'rate_hz': rate, 'goal_tolerance': tolerance, 'final_error': error,
-                        'first_plan_duration_s': duration,
-                        'wall_s': time.monotonic() - started})
-            print(f'  {rate:g} Hz, goal_tolerance {tolerance:g}: final error {error:.3g}',
-                  file=sys.stderr, flush=True)
-        finally:
-            pair.close()
+
+def cancel_while_planning(node, executor, trials: int, delay: float = 3.0) -> dict:
+    """Count moving cmd_vel messages after ~/cancel answers, sent while planning.
+
+    The planner runs with the test-only planning delay (its worker sleeps ``delay`` s
+    before every call); ~/plan is called and, 1 s later, ~/cancel. Commands are
+    counted for ``delay`` + 3 s after the cancel's answer.
+    """
+    ns = '/bench_cancel'
+    pair = Pair(ns, params({'goal': NEAR_GOAL, 'use_sim_time': True}), params({}),
+                env={DELAY_VARIABLE: str(delay)})
+    try:
+        plan = node.create_client(Trigger, f'{ns}/trailer_planner/plan')
+        cancel = node.create_client(Trigger, f'{ns}/trailer_planner/cancel')
+        commands: list = []
+        configs: list = []
+        node.create_subscription(TwistStamped, f'{ns}/cmd_vel', commands.append, 1000)
+        node.create_subscription(JointState, f'{ns}/configuration', configs.append, 10)
+        assert plan.wait_for_service(timeout_sec=30) and cancel.wait_for_service(30)
+        assert spin_until(executor, lambda: bool(configs), 30)
+        spin_until(executor, lambda: False, 2.0)  # the planner hears the simulator
+        results = []
+        for _ in range(trials):
+            pending = plan.call_async(Trigger.Request())
+            spin_until(executor, lambda: False, 1.0)
+            answer = call(executor, cancel)
+            after = len(commands)
+            spin_until(executor, lambda: False, delay + 3.0)
+            spin_until(executor, pending.done, 10.0)
+            moving = [c for c in commands[after:] if c.twist.linear.x or c.twist.angular.z]
+            reply = json.loads(pending.result().message) if pending.done() else {}
+            results.append({'cancel_answer': json.loads(answer.message) if answer else None,
+                            'plan_answer_error': reply.get('error'),
+                            'moving_after_answer': len(moving)})
+        return {'trials': trials, 'planning_delay_s': delay, 'results': results,
+                'moving_after_answer_total': sum(r['moving_after_answer'] for r in results)}
+    finally:
+        pair.close()
+
+
+def _cpu_seconds(pid: int) -> float:
+    """Return the user + system CPU time of a process, s (from /proc)."""
+    with open(f'/proc/{pid}/stat', encoding='ascii') as handle:
+        fields = handle.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def idle_cpu(seconds: float) -> dict:
+    """Measure both nodes' CPU while idle (simulator defaults, no goal), % of one core."""
+    pair = Pair('/bench_idle', params({'use_sim_time': True}), params({}))
+    try:
+        time.sleep(5.0)  # start-up (imports, discovery) is not idle
+        pids = [child.pid for child in pair.children]
+        before = [_cpu_seconds(pid) for pid in pids]
+        started = time.monotonic()
+        time.sleep(seconds)
+        elapsed = time.monotonic() - started
+        after = [_cpu_seconds(pid) for pid in pids]
+    finally:
+        pair.close()
+    share = [100.0 * (b - a) / elapsed for a, b in zip(before, after)]
+    return {'seconds': elapsed, 'simulator_percent': share[0], 'planner_percent': share[1]}
+
+
+def _g(value, digits: int = 2) -> str:
+    """Format a figure with ``digits`` significant digits ('-' for NaN)."""
+    return '-' if not isinstance(value, (int, float)) or math.isnan(value) \
+        else f'{value:.{digits}g}'
+
+
+def tables(results: dict) -> list:
+    """Return the report's tables of whatever ``results`` holds."""
+    out = []
+    trips = results.get('plan_round_trip', [])
+    if trips:
+        out.append(report.table(
+            f'~/plan round trip from another process (simulator step '
+            f'{results["simulator_step_s"]:g} s)',
+            ['mode', 'calls', 'round trip median (ms)', 'p95 (ms)', 'planning median (ms)',
+             'p95 (ms)', 'overhead median (ms)'],
+            [[r['mode'], r['calls'], f'{r["round_trip_ms"]["median"]:.1f}',
+              f'{r["round_trip_ms"]["p95"]:.1f}', f'{r["planning_time_ms"]["median"]:.1f}',
+              f'{r["planning_time_ms"]["p95"]:.1f}', f'{r["overhead_ms_median"]:.1f}']
+             for r in trips]))
+    timing = results.get('cmd_vel_timing')
+    if timing:
+        out.append(report.table(
+            'cmd_vel at 100 Hz, wall clock, received in another process',
+            ['messages', 'period median (ms)', 'jitter p50 (ms)', 'jitter p99 (ms)',
+             'jitter max (ms)', 'missed periods'],
+            [[timing['messages'], f'{timing["period_ms_median"]:.2f}',
+              f'{timing["jitter_ms"]["p50"]:.2f}', f'{timing["jitter_ms"]["p99"]:.2f}',
+              f'{timing["jitter_ms"]["max"]:.2f}', timing['missed_periods']]]))
+    rates = results.get('final_error_by_rate', [])
+    if rates:
+        rows = []
+        for rate in sorted({r['rate_hz'] for r in rates}):
+            one = next((r for r in rates if r['rate_hz'] == rate
+                        and r['goal_tolerance'] == 0.0), {})
+            fixed = next((r for r in rates if r['rate_hz'] == rate
+                          and r['goal_tolerance'] > 0.0), {})
+            rows.append([f'{rate:g} Hz', _g(one.get('final_error')),
+                         _g(fixed.get('final_error')), fixed.get('corrections', '-'),
+                         _g(fixed.get('moving_s'), 3),
+                         _g(fixed.get('axle_from_goal_after_first_plan_m'))])
+        duration = rates[0]['first_plan_duration_s']
+        out.append(report.table(
+            f"Final configuration error of the paper's Figure 1 (gentle, at the limits 1 m/s "
+            f'and 1 rad/s: a {duration:.1f} s plan), lock-step simulated time',
+            ['command rate', 'one pass (goal_tolerance 0)',
+             'with the final corrections (goal_tolerance 1e-4)', 'corrections',
+             'moving (s)', "last trailer's axle from the goal after the plan (m)"], rows))
+    real = results.get('figure_1_real_time', [])
+    if real:
+        out.append(report.table(
+            "The paper's Figure 1 at 100 Hz in real time (simulator at real_time_factor 1, "
+            'its default 1 ms step and 50 ms measurement delay)',
+            ['goal_tolerance', 'final error', 'error at duration + 3 s', 'corrections',
+             'plan (s)', 'moving (s)', "last trailer's axle from the goal after the plan (m)"],
+            [[r['goal_tolerance'], _g(r['final_error']),
+              _g(r['error_at_duration_plus_3s']), r.get('corrections', '-'),
+              _g(r['first_plan_duration_s'], 3), _g(r['moving_s'], 3),
+              _g(r['axle_from_goal_after_first_plan_m'])] for r in real]))
+    cancel = results.get('cancel_while_planning')
+    if cancel:
+        out.append(report.table(
+            f'~/cancel while a plan is computed (planning delayed by '
+            f'{cancel["planning_delay_s"]:g} s): moving cmd_vel messages after the answer',
+            ['trial', 'cancel answer', "the abandoned ~/plan's error", 'moving commands'],
+            [[k + 1, json.dumps(r['cancel_answer']), r['plan_answer_error'],
+              r['moving_after_answer']] for k, r in enumerate(cancel['results'])]))
+    idle = results.get('idle_cpu')
+    if idle:
+        out.append(report.table(
+            f'CPU of the idle nodes over {idle["seconds"]:.0f} s (% of one core; simulator '
+            'defaults: /clock every 1 ms of simulated time)',
+            ['simulator', 'planner'],
+            [[f'{idle["simulator_percent"]:.1f}', f'{idle["planner_percent"]:.1f}']]))
     return out
 
 
 def main() -> int:
-    """Run the benchmarks and print one JSON document."""
+    """Run the benchmarks, print their tables and write them with their report."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--calls', type=int, default=50)
     parser.add_argument('--seconds', type=float, default=10.0)
@@ -292,7 +526,15 @@ def main() -> int:
     parser.add_argument('--modes', nargs='*', default=['minimal', 'gentle'])
     parser.add_argument('--simulator-step', type=float, default=0.01,
                         help='simulator step (s) for the round trip and the cmd_vel timing')
+    parser.add_argument('--real-time', action='store_true',
+                        help="execute Figure 1 at 100 Hz in real time")
+    parser.add_argument('--cancel-trials', type=int, default=0,
+                        help='~/cancel while planning, this many times')
+    parser.add_argument('--idle-seconds', type=float, default=0.0,
+                        help="measure the idle nodes' CPU over this many seconds")
+    parser.add_argument('--out', default=str(report.RESULTS / 'bench_ros.json'))
     args = parser.parse_args()
+    machine = report.machine()
     rclpy.init()
     node = rclpy.create_node('bench_ros_client')
     executor = SingleThreadedExecutor()
@@ -300,17 +542,33 @@ def main() -> int:
     results: dict = {'machine': {'cpus': os.cpu_count()},
                      'simulator_step_s': args.simulator_step}
     try:
-        results['plan_round_trip'] = [
-            round_trip(node, executor, args.calls, mode, args.simulator_step)
-            for mode in args.modes]
-        results['cmd_vel_timing'] = jitter(node, executor, args.seconds, args.simulator_step)
+        if args.calls > 0:
+            results['plan_round_trip'] = [
+                round_trip(node, executor, args.calls, mode, args.simulator_step)
+                for mode in args.modes]
+        if args.seconds > 0:
+            results['cmd_vel_timing'] = jitter(node, executor, args.seconds,
+                                               args.simulator_step)
         if args.rates:
             results['final_error_by_rate'] = rate_errors(node, executor, args.rates)
+        if args.real_time:
+            results['figure_1_real_time'] = real_time(node, executor)
+        if args.cancel_trials > 0:
+            results['cancel_while_planning'] = cancel_while_planning(
+                node, executor, args.cancel_trials)
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    print(json.dumps(results, indent=2))
+    if args.idle_seconds > 0:
+        results['idle_cpu'] = idle_cpu(args.idle_seconds)
+    made = tables(results)
+    print(report.markdown(made))
+    report.write_result(args.out, results, report.make_report(
+        'ROS: ~/plan round trip, cmd_vel timing, final error, cancel and idle CPU',
+        "bash -c '. scripts/ros_env.sh && .venv/bin/python bench/bench_ros.py "
+        + ' '.join(sys.argv[1:]) + "'",
+        report.description(__doc__), made, machine_line=machine))
     return 0
 
 

@@ -83,7 +83,7 @@ from visualization_msgs.msg import MarkerArray
 from . import conversions, params
 from .core import ChartDomainError, ConfigurationError, Plan, TrailerPlannerError
 from .core.tracking import Tracker, TrackingLaw, period_command
-from .integration import integrate_commands
+from .integration import integrate_commands, rk4
 from .planning_process import PlanningAborted, PlanningProcess, PlanningProcessError
 
 __all__ = ['TrailerPlannerNode', 'main', 'IDLE', 'EXECUTING', 'DONE', 'FAILED']
@@ -514,7 +514,8 @@ class TrailerPlannerNode(Node):
         arguments = dict(mode=str(v['mode']), max_speed=float(v['max_speed']),
                          max_yaw_rate=float(v['max_yaw_rate']),
                          hitch_length=float(v['hitch_length']),
-                         time_limit=float(v['planning_time_limit']), workers=self._workers)
+                         time_limit=float(v['planning_time_limit']),
+                         budget=str(v['planning_budget']), workers=self._workers)
         plan = make_plan(start, goal, duration=duration if duration > 0.0 else None,
                          **arguments)
         shortest = MIN_REPLAN_PERIODS * self._period_ns * 1e-9
@@ -601,7 +602,15 @@ class TrailerPlannerNode(Node):
         if s0 >= duration - 1e-12:
             self._settle(ex, meas, stamp)
             return
-        reference = np.asarray(plan.configuration(s0), dtype=float)
+        if ex.tracker is None:
+            # The re-anchoring law on a core plan (a stand-in plan of the tests: the
+            # paper's closed loop on its own commands).
+            law = TrackingLaw() if isinstance(plan, Plan) else None
+            ex.tracker = Tracker(plan, law)
+        # The deviation from the plan as it is executed: the running anchor's reference
+        # (which follows the planned path to the planned end from where the vehicle
+        # was at the last anchoring), before this period's anchoring.
+        reference = np.asarray(ex.tracker.reference(s0), dtype=float)
         deviation = float(np.max(np.abs(zeta - reference)))
         self._tracking_error = deviation
         threshold = float(self._values['replan_threshold'])
@@ -611,18 +620,11 @@ class TrailerPlannerNode(Node):
             self._hold(ex, zeta, stamp)
             return
         previous = self._history[-1][1:] if self._history else (0.0, 0.0)
-        if ex.tracker is None:
-            # The re-anchoring law on a core plan (a stand-in plan of the tests: the
-            # paper's closed loop on its own commands).
-            law = TrackingLaw() if isinstance(plan, Plan) else None
-            ex.tracker = Tracker(plan, law)
+        hitch = float(self._values['hitch_length'])
         try:
-            # Re-anchor the running segment from the configuration predicted at the
-            # period's start when the law says so, then the period's command at its
-            # midpoint, slowed along the plan where it would exceed a limit.
-            ex.tracker = ex.tracker.update(s0, zeta)
-            command = period_command(ex.tracker, s0, zeta, previous, dt,
-                                     float(self._values['hitch_length']),
+            # The period's command at its midpoint, slowed along the plan where it would
+            # exceed a limit.
+            command = period_command(ex.tracker, s0, zeta, previous, dt, hitch,
                                      float(self._values['max_speed']),
                                      float(self._values['max_yaw_rate']))
         except ChartDomainError as exc:
@@ -632,6 +634,14 @@ class TrailerPlannerNode(Node):
             return
         ex.plan_time, ex.pace = command.t_end, (command.t_end - s0) / dt
         self._publish_command(command.v1, command.v2, stamp)
+        try:
+            # Re-anchor the running segment when the law says so, once this period's
+            # command is out (its cost never delays a command): from the configuration
+            # predicted at the next period's start under this command.
+            ahead = rk4(zeta, command.v1, command.v2, dt, hitch)
+            ex.tracker = ex.tracker.update(command.t_end, ahead)
+        except ChartDomainError:
+            pass  # the next period's command finds the configuration outside and stops
 
     def _settle(self, ex: _Execution, meas: _Measurement, stamp: int) -> None:
         """Stand still after the plan; judge the end on a measurement taken after the stop.

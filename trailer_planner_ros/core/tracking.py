@@ -44,8 +44,10 @@ anchoring happens in the last :attr:`TrackingLaw.final_window` s of a segment, a
 correction larger than :attr:`TrackingLaw.max_correction` of the controls is applied
 only in part, α = max_correction / correction of the Gauss–Newton correction: to
 first order the end error is then multiplied by 1 − α, and the next anchoring goes on
-from there. An anchoring that does not converge leaves the previous anchor in place
-(a failed correction never stops the loop). The next segment of a chain starts from
+from there; a part that would not end nearer the planned end than the running
+controls (far from the linear regime) is not applied. An anchoring that does not
+converge leaves the previous anchor in place (a failed correction never stops the
+loop). The next segment of a chain starts from
 the configuration actually reached and is anchored there.
 
 Commands are held over a period (zero-order hold) and computed as the node does
@@ -73,7 +75,7 @@ from numpy.typing import ArrayLike
 from .errors import ConfigurationError, PlanningError
 from .pattern import validate_configuration
 from .plan import Plan
-from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
+from .quadrature import KRTrajectory, PolynomialControls, endpoint, kr_trajectory
 from .segment import Segment
 from .solver import project_to_endpoint
 
@@ -332,7 +334,8 @@ class Tracker:
         The running anchor (None before the first one, or where the running segment
         has none).
     anchorings, refusals : int
-        Anchorings made, and refused (the correction did not converge).
+        Anchorings made, and refused (the correction did not converge, or a part of
+        it would not end nearer the planned end).
     last_try : (int, float, bool) or None
         Segment index and plan time of the last anchoring tried, and whether it was
         refused (after a refusal the next try waits for the interval).
@@ -432,7 +435,7 @@ class Tracker:
         Tracker
             This tracker when nothing is due; else one with the new anchor, or with one
             more refusal (and the previous anchor) where the correction did not
-            converge.
+            converge or a part of it would not end nearer the planned end.
 
         Raises
         ------
@@ -461,14 +464,21 @@ class Tracker:
         scale = max(float(np.max(np.abs(guess.vector))), 1e-300)
         correction = float(np.max(np.abs(controls.vector - guess.vector))) / scale
         exact = correction <= self.law.max_correction
+        q = segment.trajectory.end
         if not exact:
             # A part of the step: to first order the end error shrinks by the factor
-            # 1 − α, and the next anchoring goes on from there.
+            # 1 − α; kept only where it does end nearer the planned end than the
+            # running controls would from here (far from the linear regime a cut
+            # Gauss–Newton step can lead further off).
             alpha = self.law.max_correction / correction
             controls = PolynomialControls.from_vector(
                 guess.vector + alpha * (controls.vector - guess.vector), guess.degrees[0])
             correction = self.law.max_correction
-        new = Anchor(index, t, s, kr_trajectory(flags, p, controls), correction, exact)
+        trajectory = kr_trajectory(flags, p, controls)
+        if not exact and not (np.max(np.abs(trajectory.end - q))
+                              < np.max(np.abs(endpoint(flags, p, guess) - q))):
+            return replace(self, refusals=self.refusals + 1, last_try=(index, t, True))
+        new = Anchor(index, t, s, trajectory, correction, exact)
         return replace(self, anchor=new, anchorings=self.anchorings + 1,
                        last_try=(index, t, False))
 
@@ -500,7 +510,9 @@ def period_command(tracker: Tracker, t: float, zeta: ArrayLike,
 
     The commands are evaluated at the period's midpoint: at the configuration
     predicted there under the ``previous`` command (an O(dt²) guess, which keeps the
-    sampled loop second-order accurate) and at the plan time of the midpoint. Where
+    sampled loop second-order accurate) and at the plan time of the midpoint; with a
+    law, corrected by the reference's commands' mean over the period minus their
+    midpoint value (three-point Gauss–Legendre along the anchored reference). Where
     they would exceed ``max_speed`` or ``max_yaw_rate`` the plan time advances more
     slowly and the commands shrink by the same factor (the same path: the system is
     driftless), down to :data:`MIN_PACE`; evaluated once more at the slower pace's
@@ -535,7 +547,7 @@ def period_command(tracker: Tracker, t: float, zeta: ArrayLike,
     pace = 1.0
     for _ in range(2):
         s1 = min(s0 + pace * dt, duration)
-        w1, w2 = tracker.commands(0.5 * (s0 + s1), z_mid)
+        w1, w2 = _held_commands(tracker, s0, s1, z_mid)
         used = (s1 - s0) / dt
         v1, v2 = float(w1) * used, float(w2) * used
         within = _within_limits(v1, v2, max_speed, max_yaw_rate)
@@ -551,6 +563,33 @@ def period_command(tracker: Tracker, t: float, zeta: ArrayLike,
         v1, v2, s1 = v1 * factor, v2 * factor, s0 + (s1 - s0) * factor
         within = _within_limits(v1, v2, max_speed, max_yaw_rate)
     return PeriodCommand(v1, v2, s1, within >= 1.0 - 1e-12)
+
+
+#: Offset (in half-periods) and weight of the outer nodes of three-point Gauss–Legendre.
+_GAUSS_OFFSET, _GAUSS_WEIGHT = math.sqrt(0.6), 5.0 / 18.0
+
+
+def _held_commands(tracker: Tracker, s0: float, s1: float, z_mid: np.ndarray
+                   ) -> tuple[float, float]:
+    """Return the commands to hold over plan times [s0, s1], per unit plan time.
+
+    The feedback at the midpoint and its configuration; with a law, plus the difference
+    between the mean of the reference's commands over the period (three-point
+    Gauss–Legendre along the anchored reference) and their midpoint value: the held
+    command then moves the car's heading, θn' = v1, by the reference's own increment,
+    where the commands change fast (a cusp passed quickly).
+    """
+    mid = 0.5 * (s0 + s1)
+    w1, w2 = tracker.commands(mid, z_mid)
+    if tracker.law is None or s1 <= s0:
+        return w1, w2
+    r1, r2 = tracker.commands(mid, tracker.reference(mid), check=False)
+    h = 0.5 * (s1 - s0) * _GAUSS_OFFSET
+    for t in (mid - h, mid + h):
+        a1, a2 = tracker.commands(t, tracker.reference(t), check=False)
+        w1 += _GAUSS_WEIGHT * (a1 - r1)
+        w2 += _GAUSS_WEIGHT * (a2 - r2)
+    return w1, w2
 
 
 def _within_limits(v1: float, v2: float, max_speed: float, max_yaw_rate: float) -> float:
