@@ -117,3 +117,32 @@ def test_plan_local_validates_its_configurations():
         plan_local(np.zeros(4), np.array([0.0, 0.0, 0.0, math.nan]))
     with pytest.raises(ConfigurationError, match='two finite configurations'):
         plan_local(np.zeros(4), np.zeros(5))
+
+
+def test_turned_segments_run_a_local_plan_in_the_original_frame():
+    from trailer_planner_ros.core.local import TurnedSegment
+    start, goal = local_case(2, 5)
+    result = plan_local(start, goal)
+    assert result is not None
+    # Physical start and goal away from the origin, hitch length 2 m.
+    length, shift = 2.0, np.array([3.0, -1.0])
+    physical_start, physical_goal = start.copy(), goal.copy()
+    physical_start[:2] = start[:2] * length + shift
+    physical_goal[:2] = goal[:2] * length + shift
+    durations, effort, warps = time_scaling(result.pieces, length, 1.0, None, None,
+                                            warp=True)
+    segments, t = [], 0.0
+    for piece, duration, warp in zip(result.pieces, durations, warps):
+        segments.append(TurnedSegment(piece.chart, piece.trajectory, t, duration, length,
+                                      piece.reason, piece.method, tuple(shift), warp,
+                                      rotation=result.rotation))
+        t += duration
+    planned = Plan(2, 'gentle', length, physical_start, physical_goal, tuple(segments), (),
+                   effort, 1.0, 0.0, 0.0, 0.0, 'local', 1.0)
+    assert configuration_error(planned.configuration(0.0), physical_start) <= 1e-12
+    assert configuration_error(planned.configuration(planned.duration),
+                               physical_goal) <= GOAL_TOLERANCE
+    assert configuration_error(execute(planned).final, physical_goal) <= 1e-8
+    # to_unit inverts to_physical.
+    z = planned.configuration(0.37 * planned.duration)
+    assert segments[0].to_physical(segments[0].to_unit(z)) == pytest.approx(z, abs=1e-12)

@@ -20,7 +20,8 @@ most :data:`LOCAL_FRAMES` frames, each with a bounded gentle search; the caller'
 
 Its pieces live in the rotated unit frame (:func:`rotate`): a plan built from them
 drives the rotated start to the rotated goal, with the same commands as the original
-move (the system is equivariant). :func:`rotate` maps configurations both ways.
+move (the system is equivariant). :func:`rotate` maps configurations both ways, and a
+:class:`TurnedSegment` executes such a piece in the original frame.
 """
 
 from __future__ import annotations
@@ -35,10 +36,11 @@ from .chart import Chart
 from .errors import ConfigurationError, TrailerPlannerError
 from .gentle import gentle_controls
 from .quadrature import kr_trajectory
+from .segment import Segment
 from .timing import Piece, time_scaling
 
-__all__ = ['LocalPlan', 'LOCAL_FRAMES', 'LOCAL_MAX_ITERATIONS', 'is_local_case',
-           'local_frames', 'plan_local', 'rotate']
+__all__ = ['LocalPlan', 'LOCAL_FRAMES', 'LOCAL_MAX_ITERATIONS', 'TurnedSegment',
+           'is_local_case', 'local_frames', 'plan_local', 'rotate']
 
 #: Most frames :func:`plan_local` plans in (the plain one first, then each body's mean
 #: heading brought to 0, from the last trailer to the car).
@@ -102,6 +104,33 @@ def rotate(zeta: np.ndarray, angle: float) -> np.ndarray:
     z[..., 1] = s * x + c * y
     z[..., 2:] += angle
     return z
+
+
+@dataclass(frozen=True, eq=False)
+class TurnedSegment(Segment):
+    """A segment planned in a frame turned by ``rotation`` (:func:`rotate`), run unturned.
+
+    Its chart and path are those of the turned unit frame; :meth:`to_physical` turns
+    their configurations back by −α before the scaling by L and the origin, and
+    :meth:`to_unit` does the inverse. The commands are those of the turned frame (the
+    n-trailer's equations commute with rotations), so every other method of
+    :class:`.segment.Segment` applies unchanged.
+
+    Attributes
+    ----------
+    rotation : float
+        α (rad): the segment's unit frame is the planner's turned by α.
+    """
+
+    rotation: float = 0.0
+
+    def to_physical(self, zeta_unit: np.ndarray) -> np.ndarray:
+        """Convert turned unit-model configurations to physical ones."""
+        return super().to_physical(rotate(zeta_unit, -self.rotation))
+
+    def to_unit(self, zeta: np.ndarray) -> np.ndarray:
+        """Convert physical configurations to the turned unit model."""
+        return rotate(super().to_unit(zeta), self.rotation)
 
 
 def is_local_case(za: np.ndarray, zb: np.ndarray) -> bool:
