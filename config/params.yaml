@@ -16,7 +16,8 @@
     replan_threshold: 0.02      # m, rad
     goal_tolerance: 0.0001      # m, rad; 0 = no final correction
     stale_timeout: 0.5          # s
-    planning_time_limit: 10.0   # s
+    planning_time_limit: 120.0  # s; a safety net, the budget fixes the plan
+    planning_budget: default    # search budget: default, quick or thorough
     planning_process: true      # read-only: plan in a worker process
 
 /**/trailer_simulator:

@@ -516,6 +516,10 @@ def plan_summary(plan: Any, preempted: bool = False, abandoned: Optional[str] = 
         'planning_time_s': float(plan.planning_time),
         'preempted': bool(preempted),
     }
+    if callable(getattr(plan, 'digest', None)):
+        # What identifies the plan: the same request gives the same digest everywhere.
+        doc['digest'] = str(plan.digest())
+        doc['search_steps'] = int(plan.search_steps)
     if abandoned is not None:
         doc['abandoned'] = str(abandoned)
     gain = float(getattr(plan, 'closed_loop_gain', float('nan')))

@@ -18,6 +18,9 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from .core.budget import BUDGETS
+from .core.planner import TIME_LIMIT
+
 __all__ = ['ParamSpec', 'PLANNER_PARAMETERS', 'SIMULATOR_PARAMETERS', 'declare', 'check',
            'refusal', 'MODES', 'install_logging']
 
@@ -150,10 +153,14 @@ PLANNER_PARAMETERS: tuple = (
     ParamSpec('stale_timeout', 'double', 0.5,
               'largest age of the latest configuration (node time and wall time) before '
               'execution stops with zero velocity and fails', 's', 0.01, 60.0),
-    ParamSpec('planning_time_limit', 'double', 10.0,
-              "time budget of one plan's search (the planner returns its best exact plan, "
-              'or an error, by then; chart formulas compiled on their first use in the '
-              'planning process are not counted)', 's', 0.1, 600.0),
+    ParamSpec('planning_time_limit', 'double', TIME_LIMIT,
+              'safety net of one plan: planning that takes longer stops with '
+              'PlanningTimeout; it never changes the plan, which the search budget '
+              'fixes', 's', 0.1, 600.0),
+    ParamSpec('planning_budget', 'string', 'default',
+              'search budget in counted work (the same plan for the same request on any '
+              'machine): default (as the Python API and trailer-plan), quick or thorough',
+              choices=tuple(sorted(BUDGETS))),
     ParamSpec('planning_process', 'bool', True,
               'plan in a separate worker process, so that planning does not delay cmd_vel '
               '(read-only)', read_only=True),

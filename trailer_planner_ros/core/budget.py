@@ -4,9 +4,11 @@ A :class:`SearchBudget` fixes how much work each search of :func:`.planner.plan`
 do: Newton starts and iterations of the minimal solve, via points and meeting points
 per chart, spans of a chain of charts, steering gains and halvings of the
 straightening route, seeds and steps of the gentle optimiser. On top of these counts,
-the whole call is metered in *steps* — one step is one evaluation of an end-point
-map with its Jacobian (a Newton, Gauss–Newton or Levenberg–Marquardt iteration) — and
-each stage of the search gets a fixed share of the call's steps
+the whole call is metered in *steps*, units of work: an iteration of a solver on the
+end-point map (Newton, Gauss–Newton, Levenberg–Marquardt) costs one, a step of the
+gentle optimiser, which also evaluates the chart's formulas, costs
+:func:`gentle_step_units` (from 20 for two trailers to over 700 for five, as the
+formulas grow). Each stage of the search gets a fixed share of the call's steps
 (:func:`allowance`, :func:`spend`): a stage that uses up its share fails like any
 other failed search, with :class:`WorkExhausted`, and the planner goes on with its next
 strategy. The same request with the same budget therefore gives the same plan on every
@@ -30,7 +32,16 @@ from typing import Iterator
 from .errors import ConfigurationError, UnreachableError
 
 __all__ = ['BUDGETS', 'DEFAULT_BUDGET', 'SearchBudget', 'WorkExhausted', 'allowance',
-           'resolve_budget', 'spend', 'steps_spent']
+           'gentle_step_units', 'resolve_budget', 'spend', 'steps_spent']
+
+#: Units of one gentle step per assignment of the chart's compiled formulas: a gentle
+#: step of two trailers (about 150 assignments) costs 20 solver iterations.
+GENTLE_UNITS_PER_ASSIGNMENT = 20.0 / 150.0
+
+
+def gentle_step_units(core_size: int) -> int:
+    """Return the units of one gentle step in a chart of ``core_size`` assignments."""
+    return max(1, round(GENTLE_UNITS_PER_ASSIGNMENT * core_size))
 
 
 @dataclass(frozen=True)
@@ -67,7 +78,7 @@ class SearchBudget:
         Generic seeds the gentle optimiser makes exact, by number of trailers (the last
         entry for more).
     steps : int
-        Steps (end-point evaluations with their Jacobian) of one planning call.
+        Steps (units of work, see the module docstring) of one planning call.
     chain_share : tuple of float
         Share of ``steps`` the chain of charts may use before the straightening route,
         by number of trailers (the last entry for more); each in (0, 1].
@@ -87,7 +98,7 @@ class SearchBudget:
     route_middle_spans: int = 8
     gentle_middle_spans: int = 2
     gentle_seeds: tuple[int, ...] = (6, 6, 6, 4)
-    steps: int = 20_000
+    steps: int = 100_000
     chain_share: tuple[float, ...] = (0.5, 0.5, 0.5, 0.5, 0.25, 0.1)
     middle_share: float = 0.25
 
@@ -134,11 +145,11 @@ BUDGETS: dict[str, SearchBudget] = {
     'quick': SearchBudget(minimal_seeds=8, via_points=12, meeting_attempts=6,
                           meeting_points=2, chain_spans=(4, 4, 4, 4, 2, 2), route_gains=1,
                           route_splits=4, gentle_middle_spans=1, gentle_seeds=(3, 3, 3, 2),
-                          steps=5_000),
+                          steps=25_000),
     'thorough': SearchBudget(minimal_seeds=32, meeting_attempts=24, meeting_points=8,
                              chain_spans=(16, 16, 16, 16, 8, 4), route_splits=6,
                              route_middle_spans=16, gentle_middle_spans=4,
-                             gentle_seeds=(8, 8, 8, 6), steps=80_000),
+                             gentle_seeds=(8, 8, 8, 6), steps=400_000),
 }
 
 

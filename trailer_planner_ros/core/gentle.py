@@ -69,7 +69,7 @@ from numpy.polynomial import chebyshev as cheb
 from numpy.polynomial import legendre
 
 from . import clock
-from .budget import spend
+from .budget import gentle_step_units, spend
 from .chart import Chart
 from .kumpera_ruiz import u2_coordinate
 from .quadrature import PolynomialControls, endpoint_map
@@ -314,6 +314,9 @@ class GentleProblem:
         self.length = float(hitch_length)
         self.top = max(self.emap.degrees)
         self.scale = residual_scale(self.p, self.q)
+        # What one step of this problem costs in the search budget's units: its
+        # objective evaluates the chart's formulas, whose size grows with n.
+        self.step_units = gentle_step_units(chart.functions.core_size)
         # Hitch angles of the chart's base point, to measure folds as the planner does.
         base_hitch = np.diff(chart.base[2:])
         self._hitch_shift = (base_hitch + math.pi) % (2 * math.pi) - math.pi - base_hitch
@@ -492,7 +495,7 @@ class GentleProblem:
                 return None
             if float(np.max(np.abs(residual))) <= bound:
                 return c, jac
-            spend()
+            spend(self.step_units)
             step = np.linalg.lstsq(jac, residual, rcond=None)[0]
             # Backtrack (halving, at most 6 times) until the residual decreases.
             for _ in range(7):
@@ -574,7 +577,7 @@ class GentleProblem:
                 return None
             if float(np.max(np.abs(residual))) <= 1e-7 * self.scale:
                 return c
-            spend()
+            spend(self.step_units)
             trial = c.copy()
             trial[:active] -= np.linalg.lstsq(jac, residual, rcond=None)[0]
             trial_residual, trial_jac = self.endpoint(trial)
@@ -790,7 +793,7 @@ def _run(objective: _EffortObjective | _SizeObjective, point: _Point, jac: np.nd
     stopped = not linearised
     while linearised and iterations < max_iterations:
         clock.check('the gentle optimiser (Levenberg-Marquardt steps)')
-        spend()
+        spend(problem.step_units)
         iterations += 1
         # Damped Gauss–Newton step in the null space of the end-point Jacobian, with
         # Marquardt's scaling by the diagonal of the reduced normal matrix.

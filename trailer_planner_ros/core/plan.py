@@ -296,5 +296,7 @@ class Plan:
             'max_hitch_angle': float(self.max_hitch_angle),
             'closed_loop_gain': (float(self.closed_loop_gain)
                                  if math.isfinite(self.closed_loop_gain) else None),
+            'search_steps': int(self.search_steps),
+            'digest': self.digest(),
             'reason': self.reason,
         }
