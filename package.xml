@@ -38,6 +38,7 @@
   <test_depend>python3-flake8</test_depend>
   <test_depend>python3-flake8-docstrings</test_depend>
   <test_depend>python3-mypy</test_depend>
+  <test_depend>python3-yaml</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -142,7 +142,7 @@ setup(
     install_requires=['setuptools', 'numpy', 'scipy'],
     extras_require={
         'test': ['pytest', 'pytest-timeout', 'hypothesis', 'flake8', 'flake8-docstrings',
-                 'mypy', 'jsonschema', 'matplotlib', 'colcon-common-extensions'],
+                 'mypy', 'jsonschema', 'matplotlib', 'pyyaml', 'colcon-common-extensions'],
         'plot': ['matplotlib'],
         'bench': ['casadi'],
     },

@@ -163,3 +163,20 @@ def test_colcon_build_gives_the_ament_layout(tmp_path, symlink):
     if symlink:
         linked = prefix / 'share' / PACKAGE / 'config' / 'params.yaml'
         assert linked.is_symlink()
+
+
+def test_package_xml_declares_the_test_dependencies():
+    """Each test extra of setup.py has its rosdep key in package.xml (colcon needs them)."""
+    import ast
+    import xml.etree.ElementTree as ElementTree
+    manifest = ElementTree.parse(ROOT / 'package.xml').getroot()
+    declared = {e.text for e in manifest.iter('test_depend')}
+    setup = ast.parse((ROOT / 'setup.py').read_text())
+    extras = next(node for node in ast.walk(setup) if isinstance(node, ast.keyword)
+                  and node.arg == 'extras_require')
+    test = ast.literal_eval(extras.value)['test']
+    keys = {'pyyaml': 'python3-yaml'}
+    wanted = {keys.get(name, f'python3-{name}') for name in test
+              if name != 'colcon-common-extensions'}  # the tool itself, not a dependency
+    assert wanted <= declared, f'missing test_depend: {sorted(wanted - declared)}'
+    assert not declared & {'ament_flake8', 'ament_pep257'}, 'linters declared but unused'
