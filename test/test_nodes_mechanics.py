@@ -402,3 +402,13 @@ def test_status_cadence_with_running_and_paused_command_timer(harness, sim_time)
         else 1.0 / planner_node.VISUAL_PERIOD
     assert expected * 0.6 <= rate <= expected * 1.2, rate
     assert status[-1].status[0].message == 'idle'
+
+
+def test_a_successful_plan_clears_the_last_error(harness, fake_planner):
+    node, sim = start(harness)
+    node.set_parameters([Parameter('command_rate', value=-1.0)])  # refused: an error
+    assert 'command_rate' in node.status_values()['last_error']
+    assert harness.trigger(plan_name(harness)).success
+    assert node.status_values()['last_error'] == ''
+    assert wait_until(lambda: node.state == 'done', 30)
+    assert node.status_values()['last_error'] == ''
