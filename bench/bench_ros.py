@@ -517,6 +517,20 @@ def tables(results: dict) -> list:
     return out
 
 
+def _arguments(argv: List[str]) -> List[str]:
+    """Return the command-line arguments without ``--out`` and its value."""
+    out: List[str] = []
+    skip = False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == '--out':
+            skip = True
+        elif not arg.startswith('--out='):
+            out.append(arg)
+    return out
+
+
 def main() -> int:
     """Run the benchmarks, print their tables and write them with their report."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
@@ -567,7 +581,7 @@ def main() -> int:
     report.write_result(args.out, results, report.make_report(
         'ROS: ~/plan round trip, cmd_vel timing, final error, cancel and idle CPU',
         "bash -c '. scripts/ros_env.sh && .venv/bin/python bench/bench_ros.py "
-        + ' '.join(sys.argv[1:]) + "'",
+        + ' '.join(_arguments(sys.argv[1:])) + "'",
         report.description(__doc__), made, machine_line=machine))
     return 0
 
