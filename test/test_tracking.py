@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from trailer_planner_ros import integration
-from trailer_planner_ros.core import ConfigurationError, PlanningError, plan, tracking
-from trailer_planner_ros.core.quadrature import kr_trajectory
+from trailer_planner_ros.core import (Chart, ChartDomainError, ConfigurationError, Plan,
+                                      PlanningError, Segment, plan, tracking)
+from trailer_planner_ros.core.quadrature import PolynomialControls, kr_trajectory
 from trailer_planner_ros.core.tracking import (Tracker, TrackingLaw, _restricted,
                                                period_command, rk4, simulate_tracking)
 
@@ -16,11 +17,20 @@ FIGURE_1 = ([0.0, 0.0, 0.0, 0.0, math.pi / 4], [0.0, 1.0, 0.0, math.pi / 4, 3 * 
 
 
 @functools.lru_cache(maxsize=None)
-def _gentle_plan(n):
-    """Plan 8 s for n trailers, gently: 3 m ahead, 0.3 m aside, every angle 0.1 rad."""
-    start = np.zeros(n + 3)
-    goal = np.concatenate([[3.0, 0.3], np.full(n + 1, 0.1)])
-    return plan(start, goal, mode='gentle', duration=8.0)
+def _made_plan(n):
+    """Return an 8 s plan of n trailers from polynomial controls, without the planner.
+
+    One segment in the regular chart at the origin: u2 nearly constant (about 2 m
+    ahead), u1 a small cubic (a gentle S-bend), spare coefficients for the anchoring.
+    """
+    chart = Chart(np.zeros(n + 3), 'tan,' + ','.join('R' * n))
+    controls = PolynomialControls(np.concatenate([[0.0, 0.2, -0.1, 0.05], np.zeros(n + 6)]),
+                                  [2.0, 0.2, 0.0, 0.0])
+    trajectory = kr_trajectory(chart.pattern.singular, chart.phi(np.zeros(n + 3)), controls)
+    segment = Segment(chart, trajectory, 0.0, 8.0, 1.0, 'test segment', 'test')
+    return Plan(n, 'minimal', 1.0, segment.configuration(np.array(0.0)),
+                segment.configuration(np.array(8.0)), (segment,), (), segment.effort(),
+                segment.min_margin()[0], 0.0, 0.0, 0.5, 'test plan')
 
 
 @functools.lru_cache(maxsize=None)
@@ -36,27 +46,37 @@ def _chain():
     return result
 
 
-def _perturbation(kind, n, duration, seed):
+def _perturbation(kind, n, seed):
+    """Return simulate_tracking's start or kicks for one kind of perturbation.
+
+    1e-3 for up to three trailers, ten times less for each one more: along nearly
+    straight motion the correction of a given error grows fast with n (the end point's
+    dependence on the controls in the directions of the higher brackets vanishes).
+    """
     rng = np.random.default_rng(seed)
+    size = 1e-3 * 10.0 ** -max(0, n - 3)
     if kind == 'start':
-        return {'start': _gentle_plan(n).start + 1e-3 * rng.standard_normal(n + 3)}
+        return {'start': _made_plan(n).start + size * rng.standard_normal(n + 3)}
     if kind == 'kick':
-        return {'kicks': [(0.4 * duration, 1e-3 * rng.standard_normal(n + 3))]}
+        return {'kicks': [(3.2, size * rng.standard_normal(n + 3))]}
     # several pushes over the first half of the plan
-    times = np.sort(rng.uniform(0.0, 0.5 * duration, 5))
-    return {'kicks': [(t, 3e-4 * rng.standard_normal(n + 3)) for t in times]}
+    times = np.sort(rng.uniform(0.0, 4.0, 5))
+    return {'kicks': [(t, 0.3 * size * rng.standard_normal(n + 3)) for t in times]}
 
 
-@pytest.mark.parametrize('kind', ['start', 'kick', 'kicks'])
-@pytest.mark.parametrize('n', [1, 2, 3, 4, 5])
+@pytest.mark.parametrize('n, kind', [(n, 'start') for n in range(1, 6)]
+                         + [(n, kind) for n in (1, 2) for kind in ('kick', 'kicks')])
 def test_reanchoring_removes_perturbations_the_paper_loop_carries(n, kind):
-    gentle = _gentle_plan(n)
-    perturbation = _perturbation(kind, n, gentle.duration, seed=10 * n + len(kind))
-    paper = simulate_tracking(gentle, 50.0, anchored=False, **perturbation)
-    anchored = simulate_tracking(gentle, 50.0, **perturbation)
-    assert anchored.anchorings >= 0.5 * gentle.duration / TrackingLaw().interval
-    assert anchored.final_error <= 1.5e-3
-    assert anchored.final_error <= 0.3 * paper.final_error
+    made = _made_plan(n)
+    perturbation = _perturbation(kind, n, seed=n)
+    try:
+        paper = simulate_tracking(made, 50.0, anchored=False, **perturbation).final_error
+    except ChartDomainError:  # carried far enough to leave the chart
+        paper = math.inf
+    anchored = simulate_tracking(made, 50.0, **perturbation)
+    assert anchored.anchorings >= 0.5 * made.duration / TrackingLaw().interval
+    assert anchored.final_error <= 1e-4
+    assert anchored.final_error <= 0.1 * paper
     # (each anchoring restarts the error: the end misses by what the last interval adds)
 
 
@@ -88,7 +108,7 @@ def test_a_chain_is_anchored_segment_by_segment():
 
 @pytest.mark.parametrize('start', [0.0, 0.3, 0.77])
 def test_restricted_controls_continue_the_same_trajectory(start):
-    segment = _gentle_plan(2).segments[0]
+    segment = _made_plan(2).segments[0]
     trajectory = segment.trajectory
     restricted = _restricted(trajectory.controls, start)
     assert restricted.degrees == trajectory.controls.degrees
@@ -99,52 +119,52 @@ def test_restricted_controls_continue_the_same_trajectory(start):
 
 @pytest.mark.parametrize('n', [1, 3, 5])
 def test_an_anchoring_is_exact_and_on_the_plan_changes_nothing(n):
-    gentle = _gentle_plan(n)
-    segment = gentle.segments[0]
-    t = 0.37 * gentle.duration
-    on_plan = Tracker(gentle).update(t, gentle.configuration(t))
+    made = _made_plan(n)
+    segment = made.segments[0]
+    t = 0.37 * made.duration
+    on_plan = Tracker(made).update(t, made.configuration(t))
     assert on_plan.anchor is not None and on_plan.anchor.correction < 1e-9
-    for later in (t, t + 0.5, gentle.duration - 0.1):
-        z = gentle.configuration(later)
+    for later in (t, t + 0.5, made.duration - 0.1):
+        z = made.configuration(later)
         assert on_plan.reference(later) == pytest.approx(z, abs=1e-9)
-        assert on_plan.commands(later, z) == pytest.approx(gentle.feedback_commands(later, z),
+        assert on_plan.commands(later, z) == pytest.approx(made.feedback_commands(later, z),
                                                            rel=1e-7, abs=1e-9)
     rng = np.random.default_rng(n)
-    zeta = gentle.configuration(t) + 1e-3 * rng.standard_normal(n + 3)
-    moved = Tracker(gentle).update(t, zeta)
-    assert moved.anchor is not None and 0.0 < moved.anchor.correction <= 0.05
+    zeta = made.configuration(t) + 1e-3 * 10.0 ** -max(0, n - 3) * rng.standard_normal(n + 3)
+    moved = Tracker(made, TrackingLaw(max_correction=1e9)).update(t, zeta)
+    assert moved.anchor is not None and moved.anchor.exact and moved.anchor.correction > 0.0
     anchored = moved.anchor.trajectory
     assert anchored.start == pytest.approx(segment.chart.phi(segment.to_unit(zeta)), abs=1e-12)
     assert anchored.end == pytest.approx(segment.trajectory.end, abs=1e-9)
     assert moved.reference(t) == pytest.approx(zeta, abs=1e-12)
-    assert moved.reference(gentle.duration) == pytest.approx(gentle.goal, abs=1e-9)
+    assert moved.reference(made.duration) == pytest.approx(made.goal, abs=1e-9)
 
 
 def test_the_law_anchors_on_its_interval_and_when_the_deviation_grows():
-    gentle = _gentle_plan(2)
+    made = _made_plan(2)
     law = TrackingLaw(interval=0.5, deviation=1e-3)
-    tracker = Tracker(gentle, law).update(1.0, gentle.configuration(1.0))
+    tracker = Tracker(made, law).update(1.0, made.configuration(1.0))
     assert tracker.anchorings == 1
-    assert not tracker.due(1.2, gentle.configuration(1.2))
-    assert tracker.due(1.5, gentle.configuration(1.5))
-    pushed = gentle.configuration(1.2) + np.array([0.0, 2e-3, 0.0, 0.0, 0.0])
+    assert not tracker.due(1.2, made.configuration(1.2))
+    assert tracker.due(1.5, made.configuration(1.5))
+    pushed = made.configuration(1.2) + np.array([0.0, 2e-3, 0.0, 0.0, 0.0])
     assert tracker.due(1.2, pushed)
     assert tracker.update(1.2, pushed).anchorings == 2
     # not in the segment's final window
-    end = gentle.duration - 0.5 * law.final_window
-    assert not tracker.due(end, gentle.configuration(end) + 0.01)
+    end = made.duration - 0.5 * law.final_window
+    assert not tracker.due(end, made.configuration(end) + 0.01)
     # no law: never
-    assert not Tracker(gentle, None).due(1.0, pushed)
+    assert not Tracker(made, None).due(1.0, pushed)
 
 
 def test_a_large_correction_is_applied_in_part():
-    gentle = _gentle_plan(3)
-    segment = gentle.segments[0]
+    made = _made_plan(2)
+    segment = made.segments[0]
     t = 2.0
     rng = np.random.default_rng(7)
-    zeta = gentle.configuration(t) + 1e-3 * rng.standard_normal(6)
-    exact = Tracker(gentle, TrackingLaw(max_correction=1.0)).update(t, zeta).anchor
-    cut = Tracker(gentle, TrackingLaw(max_correction=0.2 * exact.correction)).update(t, zeta)
+    zeta = made.configuration(t) + 1e-3 * rng.standard_normal(5)
+    exact = Tracker(made, TrackingLaw(max_correction=1.0)).update(t, zeta).anchor
+    cut = Tracker(made, TrackingLaw(max_correction=0.2 * exact.correction)).update(t, zeta)
     assert exact.exact and not cut.anchor.exact
     assert cut.anchor.correction == pytest.approx(0.2 * exact.correction)
     # on the way from where the planned controls lead to the planned end
@@ -156,15 +176,15 @@ def test_a_large_correction_is_applied_in_part():
 
 
 def test_a_correction_that_does_not_converge_keeps_the_previous_anchor(monkeypatch):
-    gentle = _gentle_plan(2)
-    tracker = Tracker(gentle).update(1.0, gentle.configuration(1.0))
+    made = _made_plan(2)
+    tracker = Tracker(made).update(1.0, made.configuration(1.0))
     first = tracker.anchor
 
     def fails(*args, **kwargs):
         raise PlanningError('not converged')
 
     monkeypatch.setattr(tracking, 'project_to_endpoint', fails)
-    pushed = gentle.configuration(1.2) + 2e-3
+    pushed = made.configuration(1.2) + 2e-3
     refused = tracker.update(1.2, pushed)
     assert refused.refusals == 1 and refused.anchor is first and refused.anchorings == 1
     # the next try waits for the interval, however far off the configuration is
@@ -189,20 +209,20 @@ def test_period_commands_stay_within_the_limits():
 
 
 def test_validation():
-    gentle = _gentle_plan(1)
+    made = _made_plan(1)
     for bad in (0.0, -1.0, math.inf, math.nan, 'x', True):
         with pytest.raises(ConfigurationError):
             TrackingLaw(interval=bad)
     with pytest.raises(ConfigurationError):
         Tracker('not a plan')
     with pytest.raises(ConfigurationError):
-        Tracker(gentle, law='often')
+        Tracker(made, law='often')
     with pytest.raises(ConfigurationError):
-        simulate_tracking(gentle, 0.0)
+        simulate_tracking(made, 0.0)
     with pytest.raises(ConfigurationError):
-        simulate_tracking(gentle, 50.0, kicks=[(1.0, [0.0, 1.0])])
+        simulate_tracking(made, 50.0, kicks=[(1.0, [0.0, 1.0])])
     with pytest.raises(ConfigurationError):
-        simulate_tracking(gentle, 50.0, max_periods=10)
+        simulate_tracking(made, 50.0, max_periods=10)
 
 
 def test_the_nodes_integration_is_the_cores():

@@ -16,6 +16,7 @@ from .plan import Crossing, Plan, Samples
 from .planner import GOAL_TOLERANCE, MAX_CLOSED_LOOP_GAIN, MODES, TIME_LIMIT, plan, select_chart
 from .segment import Segment
 from .sensitivity import closed_loop_gain, segment_sensitivity
+from .tracking import Tracker, TrackingLaw, simulate_tracking
 from .warp import TimeWarp
 
 __all__ = [
@@ -29,4 +30,5 @@ __all__ = [
     'Crossing', 'Plan', 'Samples', 'GOAL_TOLERANCE', 'MAX_CLOSED_LOOP_GAIN', 'MODES',
     'TIME_LIMIT', 'plan',
     'select_chart', 'Segment', 'closed_loop_gain', 'segment_sensitivity', 'TimeWarp',
+    'Tracker', 'TrackingLaw', 'simulate_tracking',
 ]
