@@ -6,9 +6,12 @@ per chart, spans of a chain of charts, steering gains and halvings of the
 straightening route, seeds and steps of the gentle optimiser. On top of these counts,
 the whole call is metered in *steps*, units of work: an iteration of a solver on the
 end-point map (Newton, Gauss–Newton, Levenberg–Marquardt) costs one, a step of the
-gentle optimiser, which also evaluates the chart's formulas, costs
-:func:`gentle_step_units` (from 20 for two trailers to over 700 for five, as the
-formulas grow). Each stage of the search gets a fixed share of the call's steps
+gentle optimiser, which also integrates the effort along the path, costs
+:func:`gentle_step_units` (16 for one trailer, 105 for five), and a check of a path
+(margins, closed-loop gain), which evaluates the chart's formulas at every point,
+costs :func:`check_units`. A unit is 0.02 to 0.15 ms of one core here, so the
+default 200 000 is several seconds of work (docs/tuning.md). Each stage of the search gets a fixed
+share of the call's steps
 (:func:`allowance`, :func:`spend`): a stage that uses up its share fails like any
 other failed search, with :class:`WorkExhausted`, and the planner goes on with its next
 strategy. The same request with the same budget therefore gives the same plan on every
@@ -32,16 +35,24 @@ from typing import Iterator
 from .errors import ConfigurationError, UnreachableError
 
 __all__ = ['BUDGETS', 'DEFAULT_BUDGET', 'SearchBudget', 'WorkExhausted', 'allowance',
-           'gentle_step_units', 'resolve_budget', 'spend', 'steps_spent']
-
-#: Units of one gentle step per assignment of the chart's compiled formulas: a gentle
-#: step of two trailers (about 150 assignments) costs 20 solver iterations.
-GENTLE_UNITS_PER_ASSIGNMENT = 20.0 / 150.0
+           'check_units', 'gentle_step_units', 'resolve_budget', 'spend', 'steps_spent']
 
 
-def gentle_step_units(core_size: int) -> int:
-    """Return the units of one gentle step in a chart of ``core_size`` assignments."""
-    return max(1, round(GENTLE_UNITS_PER_ASSIGNMENT * core_size))
+def gentle_step_units(trailers: int) -> int:
+    """Return the units of one step of the gentle optimiser for ``trailers`` trailers.
+
+    Its cost grows by about 1.6 times a trailer (measured per step in docs/tuning.md).
+    """
+    return round(10.0 * 1.6 ** max(0, trailers))
+
+
+def check_units(core_size: int, samples: int) -> int:
+    """Return the units of a check of a path on ``samples`` points.
+
+    The check evaluates the chart's compiled formulas (``core_size`` assignments) at
+    every point.
+    """
+    return max(1, round(core_size * samples / 4000.0))
 
 
 @dataclass(frozen=True)
@@ -98,7 +109,7 @@ class SearchBudget:
     route_middle_spans: int = 8
     gentle_middle_spans: int = 2
     gentle_seeds: tuple[int, ...] = (6, 6, 6, 4)
-    steps: int = 100_000
+    steps: int = 200_000
     chain_share: tuple[float, ...] = (0.5, 0.5, 0.5, 0.5, 0.25, 0.1)
     middle_share: float = 0.25
 
@@ -145,11 +156,11 @@ BUDGETS: dict[str, SearchBudget] = {
     'quick': SearchBudget(minimal_seeds=8, via_points=12, meeting_attempts=6,
                           meeting_points=2, chain_spans=(4, 4, 4, 4, 2, 2), route_gains=1,
                           route_splits=4, gentle_middle_spans=1, gentle_seeds=(3, 3, 3, 2),
-                          steps=25_000),
+                          steps=50_000),
     'thorough': SearchBudget(minimal_seeds=32, meeting_attempts=24, meeting_points=8,
                              chain_spans=(16, 16, 16, 16, 8, 4), route_splits=6,
                              route_middle_spans=16, gentle_middle_spans=4,
-                             gentle_seeds=(8, 8, 8, 6), steps=400_000),
+                             gentle_seeds=(8, 8, 8, 6), steps=800_000),
 }
 
 

@@ -314,9 +314,8 @@ class GentleProblem:
         self.length = float(hitch_length)
         self.top = max(self.emap.degrees)
         self.scale = residual_scale(self.p, self.q)
-        # What one step of this problem costs in the search budget's units: its
-        # objective evaluates the chart's formulas, whose size grows with n.
-        self.step_units = gentle_step_units(chart.functions.core_size)
+        # What one step of this problem costs in the search budget's units.
+        self.step_units = gentle_step_units(chart.trailers)
         # Hitch angles of the chart's base point, to measure folds as the planner does.
         base_hitch = np.diff(chart.base[2:])
         self._hitch_shift = (base_hitch + math.pi) % (2 * math.pi) - math.pi - base_hitch

@@ -76,7 +76,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import clock
-from .budget import SearchBudget, allowance, resolve_budget, steps_spent
+from .budget import (SearchBudget, allowance, check_units, resolve_budget, spend,
+                     steps_spent)
 from .chart import Chart
 from .errors import (ChartDomainError, ConfigurationError, PatternError, PlanningError,
                      PlanningTimeout, TrailerPlannerError, UnreachableError)
@@ -299,8 +300,14 @@ def max_hitch(zeta: np.ndarray, reference: np.ndarray) -> float:
 
 
 # -- step 3: one segment ---------------------------------------------------------------------
+def _charge(chart: Chart, samples: int) -> None:
+    """Count a check of a path on ``samples`` points against the search budget."""
+    spend(check_units(chart.functions.core_size, samples))
+
+
 def _grid_quality(chart: Chart, trajectory: KRTrajectory) -> tuple[bool, float]:
     """Return (commands finite, smallest margin) of a candidate on a 129-point grid."""
+    _charge(chart, 129)
     zeta, v1, v2 = unit_commands(chart, trajectory, np.linspace(0.0, 1.0, 129))
     finite = bool(np.all(np.isfinite(v1)) and np.all(np.isfinite(v2)))
     return finite, float(np.min(chart.margins(zeta)))
@@ -547,6 +554,7 @@ def _check_margin(chart: Chart, trajectory: KRTrajectory, floor: float,
     The margin is checked on a grid of ``samples`` and refined around its minimum
     (:meth:`Segment.min_margin`).
     """
+    _charge(chart, samples)
     margin = Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin(samples)[0]
     if not margin >= floor:
         raise UnreachableError(f'the path in chart {chart.pattern} comes within margin '
@@ -561,6 +569,7 @@ def _check_gain(chart: Chart, trajectory: KRTrajectory, samples: int = GAIN_SAMP
 
     On a grid of ``samples`` (:func:`.sensitivity.closed_loop_gain`).
     """
+    _charge(chart, samples)
     gain = closed_loop_gain([(chart, trajectory)], samples)
     if not gain <= MAX_CLOSED_LOOP_GAIN:
         raise UnreachableError(_gain_reason(gain, f'in chart {chart.pattern}'))
