@@ -15,7 +15,7 @@ Launch arguments:
   planner follow it; ``false`` runs both on the system clock (``publish_clock`` false).
 * ``params_file``: a parameter file for both nodes (default: the package's
   ``config/params.yaml``, written for 2 trailers; its arrays need trailers + 3
-  entries). An empty value loads no file: the nodes' defaults.
+  entries). ``none`` loads no file: the nodes' defaults.
 
 The values given here are applied after the file's. docs/ros.md describes every
 parameter.
@@ -45,8 +45,8 @@ def _nodes(context) -> list:
     trailers = int(LaunchConfiguration('trailers').perform(context))
     namespace = LaunchConfiguration('namespace').perform(context)
     sim_time = _truth(LaunchConfiguration('use_sim_time').perform(context))
-    params_file = LaunchConfiguration('params_file').perform(context)
-    files = [params_file] if params_file else []
+    params_file = LaunchConfiguration('params_file').perform(context).strip()
+    files = [] if params_file.lower() in ('', 'none') else [params_file]
     simulator = Node(
         package=PACKAGE, executable='trailer_simulator', name='trailer_simulator',
         namespace=namespace, output='screen', emulate_tty=True,
@@ -70,6 +70,6 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('use_sim_time', default_value='true',
                               description='simulator publishes /clock, planner follows it'),
         DeclareLaunchArgument('params_file', default_value=default_params,
-                              description='parameter file for both nodes (empty: none)'),
+                              description='parameter file for both nodes (none: no file)'),
         OpaqueFunction(function=_nodes),
     ])
