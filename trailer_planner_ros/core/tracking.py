@@ -47,15 +47,19 @@ first order the end error is then multiplied by 1 − α, and the next anchoring
 from there; a part that would not end nearer the planned end than the running
 controls (far from the linear regime) is not applied. An anchoring that does not
 converge leaves the previous anchor in place (a failed correction never stops the
-loop). The next segment of a chain starts from
-the configuration actually reached and is anchored there.
+loop). The next segment of a chain starts from the configuration actually reached and
+is anchored there.
 
 Commands are held over a period (zero-order hold) and computed as the node does
 (:func:`period_command`): at the period's midpoint, with the configuration predicted
-there under the previous command, so that the sampled loop stays second-order accurate,
-and slowed along the plan (the same path: the system is driftless) where a limit would
-be exceeded. :func:`simulate_tracking` runs that loop against the exact model with
-seeded perturbations, the core-level check of the node's execution.
+there under the previous command, so that the sampled loop stays second-order accurate;
+plus the mean of the anchored reference's commands over the period minus their
+midpoint value, so that a command that changes fast within a period (a cusp passed
+quickly) still moves the car's heading (θn' = v1 in trailer-control-system) by the
+reference's increment; and slowed along the plan (the same path: the system is
+driftless) where a limit would be exceeded. :func:`simulate_tracking` runs that loop
+against the exact model with seeded perturbations, the core-level check of the node's
+execution.
 
 The zero-order-hold integration (:func:`rk4`, :func:`integrate_commands`) is the
 prediction both nodes use (latency compensation in the planner, the simulator's model).
