@@ -23,7 +23,6 @@ from typing import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.integrate import solve_ivp
 
 from .errors import ConfigurationError
 from .pattern import MAX_MAGNITUDE, MAX_TRAILERS, float_array, validate_configuration
@@ -138,6 +137,9 @@ def integrate(rhs: Callable[[float, np.ndarray], np.ndarray], t_span: tuple[floa
             raise _Exhausted
         return rhs(t, z)
 
+    # (scipy.integrate is imported on first use: it takes longer to import than a
+    # minimal plan takes to compute, and a plan needs it only to integrate.)
+    from scipy.integrate import solve_ivp
     try:
         with np.errstate(all='ignore'):
             sol = solve_ivp(counted, t_span, z0, method='DOP853', t_eval=t_eval, rtol=rtol,

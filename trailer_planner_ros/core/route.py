@@ -30,7 +30,6 @@ import math
 from typing import Callable
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .errors import ConfigurationError
 from .model import raw_velocity
@@ -193,6 +192,7 @@ def forward_curvature(zeta: np.ndarray) -> np.ndarray:
 
 
 def _integrate(z: np.ndarray, distance: float, law: SteeringLaw):
+    from scipy.integrate import solve_ivp  # on first use (see model.simulate)
     solution = solve_ivp(law.field(), (0.0, distance), z,
                          method='DOP853', rtol=1e-9, atol=1e-9, dense_output=True)
     if not solution.success or not np.all(np.isfinite(solution.y)):
