@@ -175,15 +175,18 @@ def test_a_large_correction_is_applied_in_part():
     assert left < 0.95 * np.max(np.abs(carried - planned))
 
 
-def test_a_correction_that_does_not_converge_keeps_the_previous_anchor(monkeypatch):
+@pytest.mark.parametrize('where, error', [('project_to_endpoint', PlanningError),
+                                          ('kr_trajectory', ConfigurationError)])
+def test_a_correction_that_does_not_converge_keeps_the_previous_anchor(monkeypatch, where,
+                                                                       error):
     made = _made_plan(2)
     tracker = Tracker(made).update(1.0, made.configuration(1.0))
     first = tracker.anchor
 
     def fails(*args, **kwargs):
-        raise PlanningError('not converged')
+        raise error('not converged, or an overflow')
 
-    monkeypatch.setattr(tracking, 'project_to_endpoint', fails)
+    monkeypatch.setattr(tracking, where, fails)
     pushed = made.configuration(1.2) + 2e-3
     refused = tracker.update(1.2, pushed)
     assert refused.refusals == 1 and refused.anchor is first and refused.anchorings == 1

@@ -76,7 +76,7 @@ import numpy as np
 from numpy.polynomial import chebyshev
 from numpy.typing import ArrayLike
 
-from .errors import ConfigurationError, PlanningError
+from .errors import ConfigurationError, PlanningError, PlanningTimeout
 from .pattern import validate_configuration
 from .plan import Plan
 from .quadrature import KRTrajectory, PolynomialControls, endpoint, kr_trajectory
@@ -457,18 +457,32 @@ class Tracker:
         else:
             guess = _restricted(anchor.trajectory.controls, anchor.sigma(s))
         p = segment.chart.phi(segment.to_unit(np.asarray(zeta, dtype=float)))
-        flags = segment.chart.pattern.singular
         try:
-            controls = project_to_endpoint(flags, p, segment.trajectory.end, guess,
-                                           max_iterations=ANCHOR_ITERATIONS,
-                                           tolerance=ANCHOR_TOLERANCE,
-                                           undamped_steps=ANCHOR_UNDAMPED_STEPS)
-        except PlanningError:
+            found = self._corrected(segment.chart.pattern.singular, p,
+                                    segment.trajectory.end, guess)
+        except (PlanningError, PlanningTimeout, ConfigurationError):
+            found = None  # not converged, or an overflow far from the linear regime
+        if found is None:
             return replace(self, refusals=self.refusals + 1, last_try=(index, t, True))
+        trajectory, correction, exact = found
+        new = Anchor(index, t, s, trajectory, correction, exact)
+        return replace(self, anchor=new, anchorings=self.anchorings + 1,
+                       last_try=(index, t, False))
+
+    def _corrected(self, flags: tuple[bool, ...], p: np.ndarray, q: np.ndarray,
+                   guess: PolynomialControls
+                   ) -> Optional[tuple[KRTrajectory, float, bool]]:
+        """Return the anchored trajectory from p to q, its correction and exactness.
+
+        None where a cut correction would not end nearer q than ``guess`` does.
+        """
+        assert self.law is not None
+        controls = project_to_endpoint(flags, p, q, guess, max_iterations=ANCHOR_ITERATIONS,
+                                       tolerance=ANCHOR_TOLERANCE,
+                                       undamped_steps=ANCHOR_UNDAMPED_STEPS)
         scale = max(float(np.max(np.abs(guess.vector))), 1e-300)
         correction = float(np.max(np.abs(controls.vector - guess.vector))) / scale
         exact = correction <= self.law.max_correction
-        q = segment.trajectory.end
         if not exact:
             # A part of the step: to first order the end error shrinks by the factor
             # 1 − α; kept only where it does end nearer the planned end than the
@@ -481,10 +495,8 @@ class Tracker:
         trajectory = kr_trajectory(flags, p, controls)
         if not exact and not (np.max(np.abs(trajectory.end - q))
                               < np.max(np.abs(endpoint(flags, p, guess) - q))):
-            return replace(self, refusals=self.refusals + 1, last_try=(index, t, True))
-        new = Anchor(index, t, s, trajectory, correction, exact)
-        return replace(self, anchor=new, anchorings=self.anchorings + 1,
-                       last_try=(index, t, False))
+            return None
+        return trajectory, correction, exact
 
 
 @dataclass(frozen=True)
