@@ -11,12 +11,14 @@ scripts, else ``python -m``) and measures from this process:
   duration if shorter (a replan's zero-velocity hold included, the one zero command
   that starts the new plan left out), |interval − 10 ms| p50/p99/max, and the same for
   the header stamps;
-* optionally (``--rates``) the final configuration error of the paper's Figure 1
-  (gentle, at 1 m/s and 1 rad/s) executed at several command rates, in lock-step
-  simulated time: one pass (``goal_tolerance`` 0) and with the default final
-  corrections, their number, how long the vehicle moved, and how far the last
-  trailer's axle went from the goal after the first plan's duration (during the
-  corrections);
+* optionally (``--rates``) first the node's sampled loop on the paper's Figure 1 in the
+  core alone (:func:`trailer_planner_ros.core.simulate_tracking`, exact model), the
+  paper's closed loop against the re-anchoring law, at each rate; then the final
+  configuration error of Figure 1 (gentle, at 1 m/s and 1 rad/s) executed by the two
+  nodes at these command rates, in lock-step simulated time: one pass
+  (``goal_tolerance`` 0) and with the default final corrections, their number, how long
+  the vehicle moved, and how far the last trailer's axle went from the goal after the
+  first plan's duration (during the corrections);
 * optionally (``--real-time``) the same at 100 Hz in real time: the simulator's
   defaults (its /clock at real_time_factor 1, 1 ms step, 50 ms measurement delay),
   also the error at the plan's duration + 3 s;
@@ -416,6 +418,33 @@ def cancel_while_planning(node, executor, trials: int, delay: float = 3.0) -> di
         pair.close()
 
 
+def core_loop(rates: List[float]) -> list:
+    """Run the node's sampled loop on Figure 1 in the core alone (no ROS), per rate.
+
+    :func:`trailer_planner_ros.core.simulate_tracking` at the limits 1 m/s and 1 rad/s:
+    the paper's closed loop on the planned controls and the re-anchoring law, each
+    against the exact model; the final error and the largest deviation from the plan.
+    """
+    from trailer_planner_ros import core
+    figure = core.plan(FIGURE1, GOAL, mode='gentle', max_speed=1.0, max_yaw_rate=1.0)
+    out = []
+    for rate in rates:
+        row: dict = {'rate_hz': rate, 'plan_duration_s': float(figure.duration)}
+        for name, anchored in (('paper', False), ('anchored', True)):
+            started = time.process_time()
+            try:
+                run = core.simulate_tracking(figure, rate, anchored=anchored, max_speed=1.0,
+                                             max_yaw_rate=1.0)
+                row[name] = {'final_error': run.final_error,
+                             'max_deviation': run.max_deviation,
+                             'anchorings': run.anchorings, 'refusals': run.refusals}
+            except core.ChartDomainError as exc:
+                row[name] = {'final_error': math.inf, 'failure': str(exc)}
+            row[name]['cpu_s'] = time.process_time() - started
+        out.append(row)
+    return out
+
+
 def _cpu_seconds(pid: int) -> float:
     """Return the user + system CPU time of a process, s (from /proc)."""
     with open(f'/proc/{pid}/stat', encoding='ascii') as handle:
@@ -488,6 +517,19 @@ def tables(results: dict) -> list:
             ['command rate', 'one pass (goal_tolerance 0)',
              'with the final corrections (goal_tolerance 1e-4)', 'corrections',
              'moving (s)', "last trailer's axle from the goal after the plan (m)"], rows))
+    loop = results.get('core_loop', [])
+    if loop:
+        out.append(report.table(
+            f"The node's sampled loop on Figure 1 in the core alone (exact model, "
+            f'{loop[0]["plan_duration_s"]:.1f} s plan at the limits): the paper\'s closed '
+            'loop against the re-anchoring law',
+            ['command rate', 'paper: final error', 'paper: largest deviation',
+             're-anchored: final error', 're-anchored: largest deviation', 'anchorings',
+             'refusals'],
+            [[f'{r["rate_hz"]:g} Hz', _g(r['paper']['final_error']),
+              _g(r['paper'].get('max_deviation')), _g(r['anchored']['final_error']),
+              _g(r['anchored'].get('max_deviation')), r['anchored'].get('anchorings', '-'),
+              r['anchored'].get('refusals', '-')] for r in loop]))
     real = results.get('figure_1_real_time', [])
     if real:
         out.append(report.table(
@@ -564,6 +606,7 @@ def main() -> int:
             results['cmd_vel_timing'] = jitter(node, executor, args.seconds,
                                                args.simulator_step)
         if args.rates:
+            results['core_loop'] = core_loop(args.rates)
             results['final_error_by_rate'] = rate_errors(node, executor, args.rates)
         if args.real_time:
             results['figure_1_real_time'] = real_time(node, executor)

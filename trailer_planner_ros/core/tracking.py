@@ -650,11 +650,13 @@ def simulate_tracking(plan: Plan, rate: float, law: Optional[TrackingLaw] = None
                       max_periods: int = 1_000_000, max_step: float = 0.001) -> TrackingRun:
     """Run the node's sampled closed loop against the exact model (zero-order hold).
 
-    Every period of 1 / ``rate`` s: the tracker is updated at the configuration at the
-    period's start (the node's prediction of it is exact here), :func:`period_command`
-    gives the command, and the model (trailer-control-system) is integrated under it
-    (:func:`rk4`, steps of at most ``max_step``) until the next period; the plan time
-    advances as the command says. A kick (physical time s, δζ) adds δζ to the state at
+    Every period of 1 / ``rate`` s, as the planner node does: :func:`period_command`
+    gives the command from the configuration at the period's start (the node's
+    prediction of it is exact here), the tracker is updated at the configuration
+    predicted at the next period's start under that command (:func:`rk4`, the node's
+    steps), and the model (trailer-control-system) is integrated under it (:func:`rk4`,
+    steps of at most ``max_step``) until the next period; the plan time advances as the
+    command says. A kick (physical time s, δζ) adds δζ to the state at
     the first period starting at or after that time.
 
     Parameters
@@ -704,9 +706,11 @@ def simulate_tracking(plan: Plan, rate: float, law: Optional[TrackingLaw] = None
         while pending and pending[0][0] <= elapsed + 1e-12:
             z = z + pending.pop(0)[1]
         worst = max(worst, float(np.max(np.abs(z - plan.configuration(t_plan)))))
-        tracker = tracker.update(t_plan, z)
         step = period_command(tracker, t_plan, z, previous, dt, hitch, max_speed,
                               max_yaw_rate)
+        # As the node: anchor once the command is out, from the configuration
+        # predicted at the next period's start under it.
+        tracker = tracker.update(step.t_end, rk4(z, step.v1, step.v2, dt, hitch))
         z = rk4(z, step.v1, step.v2, dt, hitch, max_step)
         previous = (step.v1, step.v2)
         t_plan = step.t_end
