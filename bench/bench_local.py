@@ -33,12 +33,10 @@ import single_thread  # noqa: E402,F401  (before numpy: one BLAS thread per proc
 
 import numpy as np  # noqa: E402
 
-from trailer_planner_ros.core import Segment, execute  # noqa: E402
+from trailer_planner_ros.core import execute  # noqa: E402
 from trailer_planner_ros.core.chart import compile_charts  # noqa: E402
-from trailer_planner_ros.core.local import plan_local, rotate  # noqa: E402
-from trailer_planner_ros.core.plan import Plan  # noqa: E402
+from trailer_planner_ros.core.local import plan_local  # noqa: E402
 from trailer_planner_ros.core.planner import configuration_error, select_chart  # noqa: E402
-from trailer_planner_ros.core.timing import time_scaling  # noqa: E402
 
 import report  # noqa: E402  (bench/report.py)
 
@@ -74,22 +72,6 @@ def local_case(n: int, index: int) -> tuple[np.ndarray, np.ndarray]:
             return start, goal
 
 
-def _as_plan(result, start: np.ndarray, goal: np.ndarray) -> Plan:
-    """Return the local plan as a Plan in its own frame (T = 1 s, least-effort warp)."""
-    a, b = rotate(start, result.rotation), rotate(goal, result.rotation)
-    durations, effort, warps = time_scaling(result.pieces, 1.0, 1.0, None, None, warp=True)
-    segments, t = [], 0.0
-    for piece, duration, warp in zip(result.pieces, durations, warps):
-        segments.append(Segment(piece.chart, piece.trajectory, t, duration, 1.0,
-                                piece.reason, piece.method, (0.0, 0.0), warp))
-        t += duration
-    n = start.size - 3
-    end = segments[-1].configuration(np.array(t))
-    return Plan(n, 'gentle', 1.0, a, b, tuple(segments), (), effort,
-                min(piece.margin for piece in result.pieces), configuration_error(end, b),
-                0.0, 0.0, 'local', max(piece.gain for piece in result.pieces))
-
-
 def _run_local(start: np.ndarray, goal: np.ndarray) -> dict:
     """Plan one case; return its record (wall and CPU time of plan_local)."""
     wall, cpu = time.perf_counter(), time.process_time()
@@ -98,7 +80,7 @@ def _run_local(start: np.ndarray, goal: np.ndarray) -> dict:
     record = {'wall': wall, 'cpu': cpu, 'planned': result is not None}
     if result is None:
         return record
-    planned = _as_plan(result, start, goal)
+    planned = result.as_plan(start, goal)
     final = execute(planned).final
     record.update(segments=len(planned.segments), effort=planned.effort,
                   end_error=planned.predicted_final_error,

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from trailer_planner_ros.core import ConfigurationError, Segment, execute
+from trailer_planner_ros.core import ConfigurationError, execute
 from trailer_planner_ros.core.local import (is_local_case, local_frames, plan_local,
                                             rotate)
 from trailer_planner_ros.core.model import velocity
@@ -70,18 +70,6 @@ def test_frames_start_with_the_plain_one_and_are_distinct():
         == pytest.approx(0.0, abs=1e-12)
 
 
-def _as_plan(result, start, goal):
-    a, b = rotate(start, result.rotation), rotate(goal, result.rotation)
-    durations, effort, warps = time_scaling(result.pieces, 1.0, 1.0, None, None, warp=True)
-    segments, t = [], 0.0
-    for piece, duration, warp in zip(result.pieces, durations, warps):
-        segments.append(Segment(piece.chart, piece.trajectory, t, duration, 1.0,
-                                piece.reason, piece.method, (0.0, 0.0), warp))
-        t += duration
-    return Plan(start.size - 3, 'gentle', 1.0, a, b, tuple(segments), (), effort, 1.0, 0.0,
-                0.0, 0.0, 'local', 1.0)
-
-
 @pytest.mark.parametrize('n', [1, 2])
 def test_plan_local_reaches_the_goal_exactly_in_its_frame(n):
     start, goal = local_case(n, 3)
@@ -91,7 +79,7 @@ def test_plan_local_reaches_the_goal_exactly_in_its_frame(n):
     assert 1 <= len(result.pieces) <= 3
     assert stages == ['local frame'] * len(local_frames(start, goal))
     assert len(result.tried) == len(stages)
-    planned = _as_plan(result, start, goal)
+    planned = result.as_plan(start, goal)
     end = planned.segments[-1].configuration(np.array(planned.duration))
     assert configuration_error(end, planned.goal) <= GOAL_TOLERANCE
     assert configuration_error(execute(planned).final, planned.goal) <= 1e-8

@@ -35,6 +35,7 @@ import numpy as np
 from .chart import Chart
 from .errors import ConfigurationError, TrailerPlannerError
 from .gentle import gentle_controls
+from .plan import Plan
 from .quadrature import kr_trajectory
 from .segment import Segment
 from .timing import Piece, time_scaling
@@ -80,6 +81,27 @@ class LocalPlan:
     rotation: float
     effort: float
     tried: tuple
+
+    def as_plan(self, za: np.ndarray, zb: np.ndarray) -> Plan:
+        """Return the pieces as a :class:`.plan.Plan` in their own (rotated) frame.
+
+        Unit model, T = 1 s at the least-effort pace; ``za``, ``zb`` are the unrotated
+        start and goal (unit model, shape (n + 3,)). For benchmarks and tests: the
+        plan's start and goal are ``rotate(za, rotation)`` and ``rotate(zb, rotation)``.
+        """
+        a, b = rotate(za, self.rotation), rotate(zb, self.rotation)
+        durations, effort, warps = time_scaling(self.pieces, 1.0, 1.0, None, None, warp=True)
+        segments, t = [], 0.0
+        for piece, duration, warp in zip(self.pieces, durations, warps):
+            segments.append(Segment(piece.chart, piece.trajectory, t, duration, 1.0,
+                                    piece.reason, piece.method, (0.0, 0.0), warp))
+            t += duration
+        end = segments[-1].configuration(np.array(t))
+        angles = (end[2:] - b[2:] + math.pi) % (2 * math.pi) - math.pi
+        error = float(max(np.max(np.abs(end[:2] - b[:2])), np.max(np.abs(angles))))
+        return Plan(a.size - 3, 'gentle', 1.0, a, b, tuple(segments), (), effort,
+                    min(piece.margin for piece in self.pieces), error, 0.0, 0.0, 'local',
+                    max(piece.gain for piece in self.pieces))
 
 
 def rotate(zeta: np.ndarray, angle: float) -> np.ndarray:
