@@ -134,3 +134,28 @@ def test_turned_segments_run_a_local_plan_in_the_original_frame():
     # to_unit inverts to_physical.
     z = planned.configuration(0.37 * planned.duration)
     assert segments[0].to_physical(segments[0].to_unit(z)) == pytest.approx(z, abs=1e-12)
+
+
+@pytest.mark.parametrize('n', [1, 2, 3])
+def test_plan_takes_a_local_move_in_one_turned_segment(n):
+    # Through the planner: the local strategy comes first for a local move in the gentle
+    # mode, its segment runs in the original frame (L = 1.5 m, away from the origin)
+    # and the closed loop reaches the goal.
+    from trailer_planner_ros.core import plan
+    start, goal = local_case(n, 7)
+    for zeta in (start, goal):
+        zeta[:2] = 1.5 * zeta[:2] + (2.0, -1.0)
+    result = plan(start, goal, duration=1.0, hitch_length=1.5)
+    assert len(result.segments) == 1
+    assert result.reason.startswith('local move: 1 segment in chart ')
+    assert result.predicted_final_error <= GOAL_TOLERANCE
+    assert configuration_error(result.configuration(0.0), start) <= 1e-12
+    assert configuration_error(execute(result).final, goal) <= 1e-8
+    assert plan(start, goal, duration=1.0, hitch_length=1.5).digest() == result.digest()
+
+
+def test_the_minimal_mode_and_allow_fold_false_skip_the_local_strategy():
+    from trailer_planner_ros.core import plan
+    start, goal = local_case(1, 7)
+    assert not plan(start, goal, mode='minimal', duration=1.0).reason.startswith('local')
+    assert not plan(start, goal, duration=1.0, allow_fold=False).reason.startswith('local')

@@ -95,6 +95,8 @@ class SearchBudget:
         by number of trailers (the last entry for more); each in (0, 1].
     middle_share : float
         Share of ``steps`` the gentle middle of the route may use; in (0, 1].
+    local_share : float
+        Share of ``steps`` the local planner (:mod:`.local`) may use; in (0, 1].
     """
 
     minimal_seeds: int = 16
@@ -112,19 +114,21 @@ class SearchBudget:
     steps: int = 200_000
     chain_share: tuple[float, ...] = (0.5, 0.5, 0.5, 0.5, 0.25, 0.1)
     middle_share: float = 0.25
+    local_share: float = 0.25
 
     def __post_init__(self) -> None:
         """Check that every count is a positive integer (tuples: non-empty)."""
         shares = (self.chain_share if isinstance(self.chain_share, tuple) else ()) + (
-            self.middle_share,)
+            self.middle_share, self.local_share)
         if not (isinstance(self.chain_share, tuple) and self.chain_share and all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 < v <= 1.0
                 for v in shares)):
             raise ConfigurationError(f'budget shares must be numbers in (0, 1], got '
                                      f'chain_share={self.chain_share!r}, '
-                                     f'middle_share={self.middle_share!r}')
+                                     f'middle_share={self.middle_share!r}, '
+                                     f'local_share={self.local_share!r}')
         for item in fields(self):
-            if item.name in ('chain_share', 'middle_share'):
+            if item.name in ('chain_share', 'middle_share', 'local_share'):
                 continue
             value = getattr(self, item.name)
             values = value if isinstance(value, tuple) else (value,)

@@ -263,6 +263,9 @@ class Plan:
                 segment.reason, segment.method)
             if segment.warp is not None:
                 add(segment.warp.tau, segment.warp.s, segment.warp.slope)
+            rotation = getattr(segment, 'rotation', 0.0)  # a TurnedSegment's frame
+            if rotation:
+                add('rotation', rotation)
         add(self.effort, self.reason, self.closed_loop_gain, self.min_chart_margin)
         return digest.hexdigest()
 

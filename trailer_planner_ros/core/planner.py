@@ -5,6 +5,11 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
 
 1. **Validate and scale.** Configurations are checked; positions are divided by the
    hitch length L so that the paper's unit model applies.
+1b. **Local moves (gentle mode).** A start on the singular locus with a goal nearby
+   (:func:`.local.is_local_case`) is planned first as one gentle segment in the
+   cheapest of a few turned frames (:func:`.local.plan_local`; the KR coordinates are
+   not invariant under rotations); such a plan is final (not compared with the route).
+   Where it finds none, the steps below plan it like any move.
 2. **One chart if possible.** A chart is chosen joint by joint (base branch, then R or S
    at every joint) so that start and goal lie on the same sheets with the largest
    margin, backtracking where a choice leaves none for a later joint
@@ -83,6 +88,7 @@ from .errors import (ChartDomainError, ConfigurationError, PatternError, Plannin
                      PlanningTimeout, TrailerPlannerError, UnreachableError)
 from .gentle import gentle_controls
 from .kumpera_ruiz import u2_coordinate
+from .local import TurnedSegment, is_local_case, plan_local
 from .pattern import Pattern, validate_configuration
 from .plan import Crossing, Plan
 from .quadrature import KRTrajectory, PolynomialControls, kr_trajectory
@@ -614,8 +620,9 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
                ) -> tuple[list[_Piece], str, bool]:
     """Plan from za to zb: in one chart if possible, else through a chain of charts.
 
-    Returns the pieces, the plan's reason and whether the pieces are the straightening
-    route's.
+    Returns the pieces, the plan's reason and whether the plan is final: the
+    straightening route's, or a local move's (which stays local: it is not compared
+    with the route, step 5c of :func:`plan`).
 
     The chain bisects the straight line in (ξ, θ0, hitch angles) recursively: a span
     that no chart covers, or that fails in its chart, is split at its midpoint, and
@@ -624,6 +631,13 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     is tried, under each steering gain of :data:`_ROUTE_GAINS` in turn (the first
     ``budget.route_gains`` of them) until one plans.
     """
+    # A local move next to the singular locus (gentle mode): one gentle segment in the
+    # cheapest of a few turned frames (:mod:`.local`), within its share of the budget;
+    # where it finds none, the charts and the route as for any move.
+    if mode == 'gentle' and allow_fold and is_local_case(za, zb):
+        local = _plan_local(za, zb, hitch_length, budget)
+        if local is not None:
+            return local
     failures: list[str] = []
     # With the route to fall back on, the chain gets a fixed share of the call's steps.
     chain_steps = budget.chain_steps(za.size - 3) if route and za.size > 3 else budget.steps
@@ -650,6 +664,29 @@ def _plan_unit(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
     patterns = ' -> '.join(str(c.pattern) for c in charts)
     return pieces, (f'chain of {len(charts)} charts ({patterns}) because {failures[0]}; '
                     f'{count} segments'), False
+
+
+def _plan_local(za: np.ndarray, zb: np.ndarray, hitch_length: float, budget: SearchBudget
+                ) -> tuple[list[_Piece], str, bool] | None:
+    """Plan a local move in one gentle segment of a turned frame, or return None.
+
+    :func:`.local.plan_local` within ``budget.local_share`` of the call's steps; the
+    pieces carry the frame's rotation (step 6 makes them :class:`.local.TurnedSegment`).
+    """
+    try:
+        with allowance(int(budget.local_share * budget.steps), 'the local planner'):
+            local = plan_local(za, zb, hitch_length, clock.check)
+    except UnreachableError:
+        return None
+    if local is None:
+        return None
+    tried = len(local.tried)
+    for piece in local.pieces:
+        piece.rotation = local.rotation
+        piece.reason = (f'local move: 1 segment in chart {piece.chart.pattern} of the frame '
+                        f'turned by {local.rotation:.6g} rad, the cheapest of {tried} '
+                        f'frame{"s" if tried != 1 else ""}')
+    return local.pieces, local.pieces[0].reason, True
 
 
 def _route_with_gains(za: np.ndarray, zb: np.ndarray, mode: str, hitch_length: float,
@@ -1354,11 +1391,11 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     # Steps 2–5: unit-model segments, within the budget's counted work; the safety
     # net only aborts (PlanningTimeout), it never chooses between plans.
     with clock.safety_net(limit), allowance(search.steps, 'the search'):
-        pieces, reason, on_route = _plan_unit(unit_start, unit_goal, mode, length, search,
-                                              int(max_charts), bool(allow_fold), bool(route))
+        pieces, reason, final = _plan_unit(unit_start, unit_goal, mode, length, search,
+                                           int(max_charts), bool(allow_fold), bool(route))
         # Step 5c (gentle mode): a plan in the charts of high effort against the
         # straightening route (:func:`_compare_with_route`).
-        if mode == 'gentle' and route and n > 0 and not on_route:
+        if mode == 'gentle' and route and n > 0 and not final:
             pieces, reason = _compare_with_route(
                 pieces, reason, unit_start, unit_goal, length, search, bool(allow_fold),
                 (total, speed, yaw), bool(time_warp))
@@ -1367,11 +1404,16 @@ def plan(start: ArrayLike, goal: ArrayLike, *, trailers: int | None = None,
     # Step 6: time scaling (:func:`.timing.time_scaling`), with a warp per segment or none.
     durations, effort, warps = _time_scaling(pieces, length, total, speed, yaw,
                                              bool(time_warp))
-    segments = []
+    segments: list[Segment] = []
     t = 0.0
     for piece, dur, warp in zip(pieces, durations, warps):
-        segments.append(Segment(piece.chart, piece.trajectory, t, dur, length, piece.reason,
-                                piece.method, origin, warp))
+        if piece.rotation:
+            segments.append(TurnedSegment(piece.chart, piece.trajectory, t, dur, length,
+                                          piece.reason, piece.method, origin, warp,
+                                          rotation=piece.rotation))
+        else:
+            segments.append(Segment(piece.chart, piece.trajectory, t, dur, length,
+                                    piece.reason, piece.method, origin, warp))
         t += dur
 
     # Step 7: verification and summary.

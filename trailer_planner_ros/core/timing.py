@@ -36,6 +36,8 @@ class Piece:
         self.margin = margin  # Segment.min_margin()[0] (it does not depend on time scaling)
         # unit_summaries(...) of this piece (peaks, effort), when a ranking needed it
         self.summary: tuple[float, float, float] | None = None
+        # α (rad): the piece was planned in the unit frame turned by α (:mod:`.local`)
+        self.rotation = 0.0
 
 
 #: Relative margin by which a warped segment timed by the velocity limits is longer than
