@@ -196,3 +196,51 @@ def test_cancel_while_planning_as_processes_nothing_moves(harness, processes):
     assert again.success, again.message
     assert wait_until(lambda: any(c.twist.linear.x for c in commands[after:]), 30)
     assert processes.stop(planner) == 0, processes.output(planner)
+
+
+FIGURE_1 = ([0.0, 0.0, 0.0, 0.0, 0.7853981633974483],
+            [0.0, 1.0, 0.0, 0.7853981633974483, 2.356194490192345])
+
+
+def test_figure_1_reaches_its_goal_in_one_pass_as_processes(harness, processes):
+    # The tracking law (core/tracking.py) in the node, against the simulator process:
+    # goal_tolerance 0, so no correction plan; Figure 1 at 1 m/s, 1 rad/s, 100 Hz.
+    ns = harness.namespace
+    status: list = harness.record(DiagnosticArray, f'{ns}/status', 50)
+    configurations = harness.record(JointState, f'{ns}/configuration', 1000)
+    commands = harness.record(TwistStamped, f'{ns}/cmd_vel', 1000)
+    start, goal = FIGURE_1
+    sim = processes.start(
+        'trailer_simulator', 'trailer_planner_ros.simulator_node', '-r', f'__ns:={ns}',
+        '-p', f'initial_configuration:={json.dumps(start)}',
+        '-p', 'real_time_factor:=10.0', '-p', 'lockstep_period:=0.01')
+    planner = processes.start(
+        'trailer_planner', 'trailer_planner_ros.planner_node', '-r', f'__ns:={ns}',
+        '-p', 'use_sim_time:=true', '-p', f'goal:={json.dumps(goal)}',
+        '-p', 'goal_tolerance:=0.0', '-p', 'stale_timeout:=3.0')
+    assert wait_until(lambda: configurations, 30), processes.output(sim)
+    deadline = time.monotonic() + 30.0
+    while True:
+        response = harness.trigger(f'{ns}/trailer_planner/plan', timeout=120)
+        if response.success or '"NoConfiguration"' not in response.message \
+                or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    assert response.success, response.message
+
+    def state():
+        return status[-1].status[0].message if status else ''
+
+    assert wait_until(lambda: state() == 'executing', 30)
+    assert wait_until(lambda: state() not in ('', 'executing'), 150), processes.output(planner)
+    assert state() == 'done', processes.output(planner)
+    assert wait_until(lambda: commands and commands[-1].twist.linear.x == 0.0, 5)
+    stop = cv.time_to_ns(commands[-1].header.stamp)
+    assert wait_until(lambda: cv.time_to_ns(configurations[-1].header.stamp) > stop, 10)
+    final = np.array(configurations[-1].position)
+    angles = (final[2:] - np.array(goal[2:]) + np.pi) % (2 * np.pi) - np.pi
+    error = max(float(np.max(np.abs(final[:2] - np.array(goal[:2])))),
+                float(np.max(np.abs(angles))))
+    assert error <= 1e-3, error
+    assert processes.stop(planner) == 0, processes.output(planner)
+    assert processes.stop(sim) == 0, processes.output(sim)
