@@ -118,9 +118,12 @@ def _run_in_thread(worker, *args, **kwargs):
     return thread, outcome
 
 
-def test_an_abandoned_call_raises_and_the_worker_stays(worker):
+def test_an_abandoned_call_raises_and_the_worker_stays(worker, monkeypatch):
     """abort() ends the running call in the same worker (its caches kept), not the next."""
     import planning_helpers
+    # A loaded machine may take seconds to deliver the signal's answer: the worker is
+    # only ended past ABORT_TIMEOUT, which this test is not about.
+    monkeypatch.setattr(planning_process, 'ABORT_TIMEOUT', 60.0)
     assert worker.abort() is False  # nothing to abandon
     assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
     pid = worker._process.pid

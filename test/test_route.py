@@ -487,10 +487,10 @@ def test_the_gentle_middle_is_kept_only_where_it_costs_less(monkeypatch):
     start, goal = (np.array(v) for v in _LONG_MIDDLE)
     original = planner_module._effort_at_one_second
 
-    def gentle_middle_costs_more(pieces, hitch_length):
+    def gentle_middle_costs_more(pieces, hitch_length, warp=True):
         if any(piece.reason == _GENTLE_MIDDLE_REASON for piece in pieces):
             return math.inf
-        return original(pieces, hitch_length)
+        return original(pieces, hitch_length, warp)
 
     monkeypatch.setattr(planner_module, '_effort_at_one_second', gentle_middle_costs_more)
     result = plan(start, goal, mode='gentle', duration=1.0)
