@@ -90,6 +90,41 @@ def processes(tmp_path):
         p.close()
 
 
+def _plan_and_wait_until_done(harness, processes, planner, status: list, timeout: float
+                              ) -> dict:
+    """Call ~/plan until the planner process has a configuration; wait for 'done'.
+
+    This process hearing the simulator does not mean the planner process does yet:
+    until it does, ~/plan answers NoConfiguration (correctly); it is asked again,
+    bounded. Returns the plan's summary.
+    """
+    ns = harness.namespace
+    deadline = time.monotonic() + 30.0
+    while True:
+        response = harness.trigger(f'{ns}/trailer_planner/plan', timeout=timeout)
+        if response.success or '"NoConfiguration"' not in response.message \
+                or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    assert response.success, response.message
+
+    def state():
+        return status[-1].status[0].message if status else ''
+
+    assert wait_until(lambda: state() == 'executing', 30)
+    assert wait_until(lambda: state() not in ('', 'executing'), 150), processes.output(planner)
+    assert state() == 'done', processes.output(planner)
+    return json.loads(response.message)
+
+
+def _final_configuration(configurations: list, commands: list) -> np.ndarray:
+    """Return the configuration measured after the last (zero) command took effect."""
+    assert wait_until(lambda: commands and commands[-1].twist.linear.x == 0.0, 5)
+    stop = cv.time_to_ns(commands[-1].header.stamp)
+    assert wait_until(lambda: cv.time_to_ns(configurations[-1].header.stamp) > stop, 10)
+    return np.array(configurations[-1].position)
+
+
 def test_nodes_as_processes_plan_and_execute(harness, processes):
     ns = harness.namespace
     status: list = harness.record(DiagnosticArray, f'{ns}/status', 50)
@@ -106,28 +141,8 @@ def test_nodes_as_processes_plan_and_execute(harness, processes):
         # configuration stream to pause for longer than the 0.5 s default.
         '-p', 'stale_timeout:=3.0')
     assert wait_until(lambda: configurations, 30), processes.output(sim)
-    # This process hearing the simulator does not mean the planner process does yet:
-    # until it does, ~/plan answers NoConfiguration (correctly); ask again, bounded.
-    deadline = time.monotonic() + 30.0
-    while True:
-        response = harness.trigger(f'{ns}/trailer_planner/plan', timeout=60)
-        if response.success or '"NoConfiguration"' not in response.message \
-                or time.monotonic() > deadline:
-            break
-        time.sleep(0.2)
-    assert response.success, response.message
-    summary = json.loads(response.message)
-
-    def state():
-        return status[-1].status[0].message if status else ''
-
-    assert wait_until(lambda: state() == 'executing', 20)
-    assert wait_until(lambda: state() not in ('', 'executing'), 120), processes.output(planner)
-    assert state() == 'done', processes.output(planner)
-    assert wait_until(lambda: commands and commands[-1].twist.linear.x == 0.0, 5)
-    stop = cv.time_to_ns(commands[-1].header.stamp)
-    assert wait_until(lambda: cv.time_to_ns(configurations[-1].header.stamp) > stop, 10)
-    final = np.array(configurations[-1].position)
+    summary = _plan_and_wait_until_done(harness, processes, planner, status, timeout=60)
+    final = _final_configuration(configurations, commands)
     assert float(np.max(np.abs(final - np.array(GOAL)))) <= 1e-3
     assert summary['duration'] > 0
     assert processes.stop(planner) == 0, processes.output(planner)
@@ -219,25 +234,8 @@ def test_figure_1_reaches_its_goal_in_one_pass_as_processes(harness, processes):
         '-p', 'use_sim_time:=true', '-p', f'goal:={json.dumps(goal)}',
         '-p', 'goal_tolerance:=0.0', '-p', 'stale_timeout:=3.0')
     assert wait_until(lambda: configurations, 30), processes.output(sim)
-    deadline = time.monotonic() + 30.0
-    while True:
-        response = harness.trigger(f'{ns}/trailer_planner/plan', timeout=120)
-        if response.success or '"NoConfiguration"' not in response.message \
-                or time.monotonic() > deadline:
-            break
-        time.sleep(0.2)
-    assert response.success, response.message
-
-    def state():
-        return status[-1].status[0].message if status else ''
-
-    assert wait_until(lambda: state() == 'executing', 30)
-    assert wait_until(lambda: state() not in ('', 'executing'), 150), processes.output(planner)
-    assert state() == 'done', processes.output(planner)
-    assert wait_until(lambda: commands and commands[-1].twist.linear.x == 0.0, 5)
-    stop = cv.time_to_ns(commands[-1].header.stamp)
-    assert wait_until(lambda: cv.time_to_ns(configurations[-1].header.stamp) > stop, 10)
-    final = np.array(configurations[-1].position)
+    _plan_and_wait_until_done(harness, processes, planner, status, timeout=120)
+    final = _final_configuration(configurations, commands)
     angles = (final[2:] - np.array(goal[2:]) + np.pi) % (2 * np.pi) - np.pi
     error = max(float(np.max(np.abs(final[:2] - np.array(goal[:2])))),
                 float(np.max(np.abs(angles))))
