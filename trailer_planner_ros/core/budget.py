@@ -9,7 +9,7 @@ end-point map (Newton, Gauss–Newton, Levenberg–Marquardt) costs one, a step 
 gentle optimiser, which also integrates the effort along the path, costs
 :func:`gentle_step_units` (16 for one trailer, 105 for five), and a check of a path
 (margins, closed-loop gain), which evaluates the chart's formulas at every point,
-costs :func:`check_units`. A unit is 0.02 to 0.15 ms of one core here, so the
+costs :func:`check_units`. A unit is 0.02 to 0.2 ms of one core here, so the
 default 200 000 is several seconds of work (docs/tuning.md). Each stage of the search gets a fixed
 share of the call's steps
 (:func:`allowance`, :func:`spend`): a stage that uses up its share fails like any
