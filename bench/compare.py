@@ -456,15 +456,7 @@ def _verdict(value: float, target: float, at_least: bool) -> str:
 
 def machine_info() -> dict[str, Any]:
     """Architecture (``uname -m``), CPU model (/proc/cpuinfo) and core count."""
-    model = 'unknown'
-    try:
-        with open('/proc/cpuinfo', encoding='utf-8') as handle:
-            for line in handle:
-                if line.lower().startswith('model name'):
-                    model = line.split(':', 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    model = report.cpu_model('unknown')
     try:
         load = ', '.join(f'{v:.2f}' for v in os.getloadavg())
     except OSError:

@@ -36,6 +36,18 @@ REPORT_KEYS = {'title': str, 'command': str, 'description': str, 'machine': str,
                'date': str, 'tables': list, 'notes': list}
 
 
+def cpu_model(default: str = 'unknown') -> str:
+    """Return the CPU model named in /proc/cpuinfo, or ``default`` where it names none."""
+    try:
+        with open('/proc/cpuinfo', encoding='utf-8') as handle:
+            for line in handle:
+                if line.lower().startswith('model name'):
+                    return line.split(':', 1)[1].strip()
+    except OSError:
+        pass
+    return default
+
+
 def machine(load: bool = True) -> str:
     """Describe this machine in one line: architecture, CPU model, cores, Python, numpy.
 
@@ -45,16 +57,7 @@ def machine(load: bool = True) -> str:
         Append the one-minute load average at the time of the call (the benchmarks call
         this when they start, so it is the load they started under).
     """
-    model = 'unknown CPU'
-    try:
-        with open('/proc/cpuinfo', encoding='utf-8') as handle:
-            for line in handle:
-                if line.lower().startswith('model name'):
-                    model = line.split(':', 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    parts = [platform.machine(), model, f'{os.cpu_count()} cores',
+    parts = [platform.machine(), cpu_model('unknown CPU'), f'{os.cpu_count()} cores',
              f'Python {platform.python_version()}']
     numpy = sys.modules.get('numpy')
     if numpy is not None:
