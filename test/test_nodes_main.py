@@ -1,15 +1,18 @@
 """The console scripts' ``main()``: a stop that interrupts a message take is not an error.
 
-SIGINT shuts the default context down while the executor may be inside a take; rclpy
-then raises a RuntimeError from the take (seen once in CI: the planner process exited
-with code 1 after a finished maneuver). The executor is replaced by one whose ``spin``
-shuts the context down and raises that error: a requested stop, exit code 0.
+SIGINT arriving while the executor converts a received message comes out of rclpy as
+a RuntimeError from the take, sometimes before rclpy has shut the context down. The
+executor is replaced by one whose ``spin`` reproduces each order of events:
 
-Each ``main()`` runs in a child process: it initialises and shuts down rclpy's default
-context, and in the test process that left state behind which made a later node test's
-stale watchdog miss its deadline (seen in three of four runs of this file followed by
-``test_nodes_mechanics.py``). The child runs a short script with the same environment
-(ROS domain, discovery range, log folder).
+- ``shutdown``: the context goes down, then the take error;
+- ``signal``: SIGINT arrives (its handler runs), the context is still up, then the
+  take error;
+- ``error``: the take error with no SIGINT and the context up, which is a real error
+  and leaves ``main()``.
+
+Each ``main()`` runs in a child process, since it initialises and shuts down rclpy's
+default context and installs a SIGINT handler; the child has the test's ROS
+environment (domain, discovery range, log folder).
 """
 
 from __future__ import annotations
@@ -22,9 +25,13 @@ import pytest
 TAKE_ERROR = "Unable to convert call argument '0' to Python object"
 
 _SCRIPT = '''
+import os
+import signal
 import sys
 import rclpy
 from trailer_planner_ros import {module} as module
+
+MODE = {mode!r}
 
 
 class Executor:
@@ -32,22 +39,48 @@ class Executor:
         self.node = node
 
     def spin(self):
-        rclpy.shutdown()
+        if MODE == 'shutdown':
+            rclpy.shutdown()
+        elif MODE == 'signal':
+            # The recording handler is the one rclpy chains to; calling it is what a
+            # delivered SIGINT does, without rclpy's own shutdown of the context.
+            handler = signal.getsignal(signal.SIGINT)
+            try:
+                handler(signal.SIGINT, None)
+            except KeyboardInterrupt:
+                pass
         raise RuntimeError({error!r})
 
 
 module.SingleThreadedExecutor = Executor
-code = module.main(['--ros-args', '-r', '__ns:=/main_stop'])
-print('exit', code, 'ok', rclpy.ok())
-sys.exit(0 if code == 0 and not rclpy.ok() else 1)
+try:
+    code = module.main(['--ros-args', '-r', '__ns:=/main_stop'])
+except RuntimeError as exc:
+    print('raised', exc)
+    sys.exit(3)
+print('exit', code, 'restored', signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+sys.exit(code)
 '''
+
+
+def _run(module: str, mode: str) -> subprocess.CompletedProcess:
+    script = _SCRIPT.format(module=module, mode=mode, error=TAKE_ERROR)
+    return subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                          timeout=90)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize('mode', ['shutdown', 'signal'])
+@pytest.mark.parametrize('module', ['planner_node', 'simulator_node'])
+def test_take_error_after_a_stop_request_is_a_clean_stop(module, mode):
+    result = _run(module, mode)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert 'exit 0 restored True' in result.stdout
 
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize('module', ['planner_node', 'simulator_node'])
-def test_take_error_during_shutdown_is_a_clean_stop(module):
-    result = subprocess.run([sys.executable, '-c', _SCRIPT.format(module=module,
-                                                                  error=TAKE_ERROR)],
-                            capture_output=True, text=True, timeout=90)
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert 'exit 0 ok False' in result.stdout
+def test_take_error_without_a_stop_request_leaves_main(module):
+    result = _run(module, 'error')
+    assert result.returncode == 3, result.stdout + result.stderr
+    assert TAKE_ERROR in result.stdout

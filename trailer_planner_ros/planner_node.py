@@ -81,6 +81,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions, params
+from .interrupts import InterruptRecord
 from .core import ChartDomainError, ConfigurationError, Plan, TrailerPlannerError
 from .core.tracking import Tracker, TrackingLaw, period_command
 from .integration import integrate_commands, rk4
@@ -1124,6 +1125,7 @@ def main(args: Optional[list] = None) -> int:
     # The planning thread hands the interpreter lock to the command timer within
     # 0.5 ms (Python's default switch interval, 5 ms, would show as cmd_vel jitter).
     sys.setswitchinterval(SWITCH_INTERVAL)
+    interrupts = InterruptRecord().install()
     rclpy.init(args=args)
     node = None
     code = 0
@@ -1135,11 +1137,10 @@ def main(args: Optional[list] = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        # SIGINT shuts the context down while the executor may be taking a message,
-        # and rclpy then raises from inside the take ("Unable to convert call argument
-        # '0' to Python object"). Once the context is shut down that is the requested
-        # stop, not an error; while it is up, it is.
-        if rclpy.ok():
+        # SIGINT arriving while the executor takes a message comes out of rclpy as a
+        # RuntimeError; after SIGINT (or once the context is down) that is the
+        # requested stop, otherwise a real error.
+        if not interrupts.explains(rclpy.ok()):
             raise
     except ValueError as exc:
         print(f'trailer_planner: {exc}', file=sys.stderr)
@@ -1149,6 +1150,7 @@ def main(args: Optional[list] = None) -> int:
             node.stop()
             node.destroy_node()
         rclpy.try_shutdown()
+        interrupts.uninstall()
     return code
 
 

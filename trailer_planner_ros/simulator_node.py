@@ -53,6 +53,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions, params
+from .interrupts import InterruptRecord
 from .core import ConfigurationError, validate_configuration
 from .integration import rk4
 
@@ -439,6 +440,7 @@ class TrailerSimulatorNode(Node):
 
 def main(args: Optional[list] = None) -> int:
     """Run the simulator node (console script ``trailer_simulator``)."""
+    interrupts = InterruptRecord().install()
     rclpy.init(args=args)
     node = None
     code = 0
@@ -450,11 +452,10 @@ def main(args: Optional[list] = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        # SIGINT shuts the context down while the executor may be taking a message,
-        # and rclpy then raises from inside the take ("Unable to convert call argument
-        # '0' to Python object"). Once the context is shut down that is the requested
-        # stop, not an error; while it is up, it is.
-        if rclpy.ok():
+        # SIGINT arriving while the executor takes a message comes out of rclpy as a
+        # RuntimeError; after SIGINT (or once the context is down) that is the
+        # requested stop, otherwise a real error.
+        if not interrupts.explains(rclpy.ok()):
             raise
     except ValueError as exc:
         print(f'trailer_simulator: {exc}', file=sys.stderr)
@@ -463,6 +464,7 @@ def main(args: Optional[list] = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        interrupts.uninstall()
     return code
 
 
