@@ -53,12 +53,14 @@ class Executor:
 
 
 module.SingleThreadedExecutor = Executor
+# (SIGINT is ignored, not the default, in a child of a shell's background job)
+before = signal.getsignal(signal.SIGINT)
 try:
     code = module.main(['--ros-args', '-r', '__ns:=/main_stop'])
 except RuntimeError as exc:
     print('raised', exc)
     sys.exit(3)
-print('exit', code, 'restored', signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+print('exit', code, 'restored', signal.getsignal(signal.SIGINT) is before)
 sys.exit(code)
 '''
 
