@@ -33,7 +33,7 @@ import single_thread  # noqa: E402,F401  (before numpy: one BLAS thread per proc
 import numpy as np  # noqa: E402
 
 from trailer_planner_ros.core import TrailerPlannerError, plan  # noqa: E402
-from trailer_planner_ros.core import planner as planner_module  # noqa: E402
+from trailer_planner_ros.core import one_chart  # noqa: E402
 
 from bench_planner import FIGURES, random_case  # noqa: E402  (the same cases)
 import report  # noqa: E402  (bench/report.py)
@@ -89,7 +89,7 @@ def main() -> None:
     parser.add_argument('--out', default=str(report.RESULTS / 'bench_gentle.json'))
     args = parser.parse_args()
     warnings.filterwarnings('ignore')
-    planner_module.gentle_controls = _timed_gentle(planner_module.gentle_controls)
+    one_chart.gentle_controls = _timed_gentle(one_chart.gentle_controls)
     machine = report.machine()
     print(f'machine: {machine}; T = 1 s, L = 1 m')
 

@@ -8,15 +8,21 @@ import pytest
 
 from trailer_planner_ros.core import (Chart, ChartDomainError, ConfigurationError,
                                       PlanningTimeout, UnreachableError, execute, plan)
+from trailer_planner_ros.core import one_chart
+from trailer_planner_ros.core.budget import DEFAULT_BUDGET
+from trailer_planner_ros.core.checks import check_margin
 from trailer_planner_ros.core.planner import configuration_error, select_chart
 from trailer_planner_ros.core.plan import Plan
 from trailer_planner_ros.core.quadrature import kr_trajectory
+from trailer_planner_ros.core.search import SearchContext
 from trailer_planner_ros.core.segment import Segment
+from trailer_planner_ros.core.settings import SETTINGS
 from trailer_planner_ros.core.solver import solve_minimal
 
 FIGURE_1 = ([0.0, 0.0, 0.0, 0.0, math.pi / 4], [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4])
 FIGURE_2 = ([0.0, 0.0, 0.0, -math.pi / 4, 0.0], [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4])
 FIGURES = {'figure1': FIGURE_1, 'figure2': FIGURE_2}
+_MINIMAL = SearchContext('minimal', 1.0, DEFAULT_BUDGET)
 
 
 def closed_loop_error(result: Plan, goal) -> float:
@@ -265,7 +271,6 @@ def test_the_safety_net_aborts_the_search_with_a_clear_error():
 @pytest.mark.parametrize('name', sorted(FIGURES))
 def test_paths_grazing_the_chart_boundary_are_refused(name):
     """A path is refused below the acceptance margin, and accepted at or under its own."""
-    from trailer_planner_ros.core import planner
     start, goal = (np.array(v) for v in FIGURES[name])
     chart = select_chart(start, goal)
     p = chart.phi(start)
@@ -273,15 +278,14 @@ def test_paths_grazing_the_chart_boundary_are_refused(name):
     trajectory = kr_trajectory(chart.pattern.singular, p, solution.controls)
     margin = Segment(chart, trajectory, 0.0, 1.0, 1.0, '', '').min_margin()[0]
     assert 0.0 < margin < 1.0
-    assert planner._check_margin(chart, trajectory, margin) == margin
+    assert check_margin(chart, trajectory, margin) == margin
     with pytest.raises(UnreachableError, match='comes within margin .* of the chart boundary'):
-        planner._check_margin(chart, trajectory, 1.01 * margin)
+        check_margin(chart, trajectory, 1.01 * margin)
 
 
 @pytest.mark.parametrize('n', [1, 2, 3])
 def test_accepted_plans_keep_the_acceptance_margin(n):
-    """Seeded random pairs: every plan keeps min(ACCEPT_MARGIN, half its end margins)."""
-    from trailer_planner_ros.core.planner import ACCEPT_MARGIN
+    """Seeded random pairs: every plan keeps min(accept_margin, half its end margins)."""
     rng = np.random.default_rng(40 + n)
     planned = 0
     for _ in range(3):
@@ -299,7 +303,7 @@ def test_accepted_plans_keep_the_acceptance_margin(n):
             ends = segment.chart.margins(np.stack([
                 segment.configuration(np.array(segment.t_start)),
                 segment.configuration(np.array(segment.t_end))]))
-            floor = min(ACCEPT_MARGIN, 0.5 * float(np.min(ends)))
+            floor = min(SETTINGS.accept_margin, 0.5 * float(np.min(ends)))
             assert segment.min_margin()[0] >= floor * (1 - 1e-9)
     assert planned >= 1
 
@@ -352,7 +356,7 @@ class _Checks:
         self.verdicts = verdicts  # trajectory -> None (passes) or the reason it fails
         self.checked = []
 
-    def margin(self, chart, trajectory, floor):
+    def margin(self, chart, trajectory, floor, samples=None):
         self.checked.append(trajectory)
         if self.verdicts[trajectory] is not None:
             raise UnreachableError(self.verdicts[trajectory])
@@ -370,19 +374,17 @@ class _Checks:
 ])
 def test_candidates_are_checked_in_order_of_effort(monkeypatch, efforts, verdicts, picked,
                                                    checked):
-    from trailer_planner_ros.core import planner
     names = 'abc'[:len(efforts)]
     checks = _Checks(dict(zip(names, verdicts)))
-    monkeypatch.setattr(planner, '_single_segment',
+    monkeypatch.setattr(one_chart, 'single_segment',
                         lambda *args: [(name, f'root-{name}') for name in names])
-    monkeypatch.setattr(planner, '_candidate_summaries', lambda chart, items, length: [
+    monkeypatch.setattr(one_chart, 'candidate_summaries', lambda chart, items, length: [
         (1.0, 1.0, dict(zip(names, efforts))[trajectory]) for trajectory, _ in items])
-    monkeypatch.setattr(planner, '_check_margin', checks.margin)
-    monkeypatch.setattr(planner, '_check_gain', lambda chart, trajectory: 2.0)
-    monkeypatch.setattr(planner, '_check_no_fold', lambda chart, trajectory, za: None)
+    monkeypatch.setattr(one_chart, 'check_margin', checks.margin)
+    monkeypatch.setattr(one_chart, 'check_gain', lambda *args, **kwargs: 2.0)
+    monkeypatch.setattr(one_chart, 'check_no_fold', lambda *args: None)
     chart = Chart(np.zeros(5))
-    piece = planner._accepted_segment(chart, None, None, 'minimal', 1.0, math.inf,
-                                      np.zeros(5), 1e-3, True)
+    piece = one_chart.accepted_segment(_MINIMAL, chart, None, None, np.zeros(5), 1e-3)
     assert piece.trajectory == picked and piece.method == f'root-{picked}'
     assert checks.checked == checked
     expected = dict(zip(names, efforts))[picked] if len(efforts) > 1 else math.nan
@@ -393,16 +395,15 @@ def test_candidates_are_checked_in_order_of_effort(monkeypatch, efforts, verdict
 
 
 def test_when_no_candidate_passes_the_first_ones_reason_is_given(monkeypatch):
-    from trailer_planner_ros.core import planner
     checks = _Checks({'a': 'first reason', 'b': 'second reason'})
-    monkeypatch.setattr(planner, '_single_segment', lambda *args: [('a', 'x'), ('b', 'y')])
-    monkeypatch.setattr(planner, '_candidate_summaries', lambda chart, items, length: [
+    monkeypatch.setattr(one_chart, 'single_segment', lambda *args: [('a', 'x'), ('b', 'y')])
+    monkeypatch.setattr(one_chart, 'candidate_summaries', lambda chart, items, length: [
         (1.0, 1.0, {'a': 4.0, 'b': 1.0}[trajectory]) for trajectory, _ in items])
-    monkeypatch.setattr(planner, '_check_margin', checks.margin)
-    monkeypatch.setattr(planner, '_check_no_fold', lambda chart, trajectory, za: None)
+    monkeypatch.setattr(one_chart, 'check_margin', checks.margin)
+    monkeypatch.setattr(one_chart, 'check_no_fold', lambda *args: None)
     with pytest.raises(UnreachableError, match='^first reason$'):
-        planner._accepted_segment(Chart(np.zeros(5)), None, None, 'minimal', 1.0, math.inf,
-                                  np.zeros(5), 1e-3, True)
+        one_chart.accepted_segment(_MINIMAL, Chart(np.zeros(5)), None, None, np.zeros(5),
+                                   1e-3)
     assert checks.checked == ['b', 'a']
 
 

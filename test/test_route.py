@@ -1,5 +1,6 @@
 """Tests of the straightening route's way points (core/route.py) and its use by the planner."""
 
+from dataclasses import replace
 import math
 import os
 import re
@@ -11,9 +12,13 @@ import pytest
 
 from trailer_planner_ros.core import (ConfigurationError, PlanningError, PlanningTimeout,
                                       UnreachableError, execute, plan)
-from trailer_planner_ros.core import planner as planner_module
+from trailer_planner_ros.core import straightening
 from trailer_planner_ros.core.budget import DEFAULT_BUDGET
 from trailer_planner_ros.core.planner import configuration_error
+from trailer_planner_ros.core.search import SearchContext
+from trailer_planner_ros.core.segment import unit_summaries
+from trailer_planner_ros.core.settings import SETTINGS
+from trailer_planner_ros.core.strategies import ChainOfCharts, Move
 from trailer_planner_ros.core.route import (STEERING_GAIN, LineTracking, MeanHeading,
                                             car_position, drive_forward, forward_curvature,
                                             forward_motion, forward_way_points, track_line)
@@ -201,16 +206,17 @@ def test_the_planner_reaches_the_goal_through_the_straightening_route(trailers, 
 
 
 @pytest.mark.parametrize('allow_fold', [False, True])
-def test_the_route_refuses_a_motion_that_folds(allow_fold, monkeypatch):
+def test_the_route_refuses_a_motion_that_folds(allow_fold):
     # Driving forward from this three-trailer start folds joint 1 at the default gain
     # (see above); the route is tried at that gain only.
     start = _configuration(0.0, [-2.9, -1.4, -0.7])
     goal = _configuration(0.5, [2.0, 1.5, -0.5])
-    monkeypatch.setattr(planner_module, '_ROUTE_GAINS', (STEERING_GAIN,))
+    settings = replace(SETTINGS, route_gains=(STEERING_GAIN,))
     with pytest.raises(UnreachableError, match='then the straightening route failed with '
                        'steering gain 5: driving forward from the start folds joint 1 .*no '
                        'chart holds a fold'):
-        plan(start, goal, mode='minimal', duration=1.0, max_charts=2, allow_fold=allow_fold)
+        plan(start, goal, mode='minimal', duration=1.0, max_charts=2, allow_fold=allow_fold,
+             settings=settings)
 
 
 def test_the_route_is_tried_with_the_next_steering_gain_where_one_fails():
@@ -219,7 +225,7 @@ def test_the_route_is_tried_with_the_next_steering_gain_where_one_fails():
     start = _configuration(0.0, [-2.9, -1.4, -0.7])
     goal = _configuration(0.5, [2.0, 1.5, -0.5])
     assert forward_way_points(start, step=0.5, straight=0.05).fold_joint == 1
-    later = planner_module._ROUTE_GAINS[1:]
+    later = SETTINGS.route_gains[1:]
     folds = [forward_way_points(start, step=0.5, straight=0.05,
                                 law=MeanHeading(gain)).fold_joint for gain in later]
     assert None in folds
@@ -253,7 +259,7 @@ _MODERATE_GENTLE = ([0.10296288898730954, 0.13477710079250715, 0.802133925864445
 def test_a_gentle_plan_of_a_few_hundred_gives_way_to_a_cheaper_route():
     start, goal = (np.array(v) for v in _MODERATE_GENTLE)
     first = plan(start, goal, mode='gentle', duration=1.0, route=False)
-    assert planner_module.ROUTE_COMPARISON_EFFORT < first.effort < 1000.0
+    assert SETTINGS.route_comparison_effort < first.effort < 1000.0
     result = plan(start, goal, mode='gentle', duration=1.0)
     assert 'one gentle span of ' in result.reason
     assert result.reason.endswith(f'; the route has effort {result.effort:.4g}')
@@ -266,10 +272,10 @@ def test_a_gentle_plan_of_a_few_hundred_gives_way_to_a_cheaper_route():
 def test_a_costly_gentle_plan_gives_way_to_a_cheaper_route():
     start, goal = (np.array(v) for v in _COSTLY_GENTLE)
     first = plan(start, goal, mode='gentle', duration=1.0, route=False)
-    assert first.effort > planner_module.ROUTE_COMPARISON_EFFORT
+    assert first.effort > SETTINGS.route_comparison_effort
     result = plan(start, goal, mode='gentle', duration=1.0)
     assert result.reason.startswith('straightening route of ')
-    threshold = f'{planner_module.ROUTE_COMPARISON_EFFORT:g}'
+    threshold = f'{SETTINGS.route_comparison_effort:g}'
     match = re.search(rf'because the gentle plan \((.*)\) has effort {_NUMBER} \({_NUMBER} '
                       rf'on the unit model at 1 s, more than {threshold}\); the route has '
                       rf'effort {_NUMBER}$', result.reason)
@@ -295,10 +301,10 @@ _ONE_TRAILER_GENTLE = ([-0.9086495983018745, -0.16649188589768826, 0.60930672553
 def test_one_trailer_compares_with_the_route_from_a_lower_effort():
     start, goal = (np.array(v) for v in _ONE_TRAILER_GENTLE)
     first = plan(start, goal, mode='gentle', duration=1.0, route=False)
-    assert (planner_module.ROUTE_COMPARISON_EFFORT_ONE_TRAILER < first.effort
-            < planner_module.ROUTE_COMPARISON_EFFORT)
+    assert (SETTINGS.route_comparison_effort_one_trailer < first.effort
+            < SETTINGS.route_comparison_effort)
     result = plan(start, goal, mode='gentle', duration=1.0)
-    threshold = f'{planner_module.ROUTE_COMPARISON_EFFORT_ONE_TRAILER:g}'
+    threshold = f'{SETTINGS.route_comparison_effort_one_trailer:g}'
     assert (f'on the unit model at 1 s, more than {threshold}); the route has effort'
             in result.reason)
     assert result.effort < 0.5 * first.effort
@@ -315,28 +321,27 @@ def _stand_in_route(monkeypatch, factor, asked):
     ``factor`` None: the route fails; 'overflow': its path overflows. ``asked`` collects
     the reasons the route is asked with.
     """
-    def route(za, zb, mode, hitch_length, budget, allow_fold, because):
+    def route(ctx, za, zb, because):
         asked.append(because)
         if factor is None:
             raise UnreachableError('the straightening route failed with steering gain 5: x')
         if factor == 'overflow':
             raise ConfigurationError('configuration has non-finite entries')
-        pieces = planner_module._plan_unit(za, zb, 'gentle', hitch_length, budget, 8,
-                                           allow_fold)[0]
+        pieces = ChainOfCharts().plan(ctx.fresh(), Move(za, zb, 8, True), []).pieces
         for piece in pieces:
-            peak_v1, peak_v2, effort = planner_module.unit_summaries(
-                [(piece.chart, piece.trajectory)], hitch_length)[0]
+            peak_v1, peak_v2, effort = unit_summaries(
+                [(piece.chart, piece.trajectory)], ctx.hitch_length)[0]
             piece.summary = (peak_v1, peak_v2, effort * factor)
         return pieces, 'straightening route of 1 spans (stand-in)'
 
-    monkeypatch.setattr(planner_module, '_route_with_gains', route)
+    monkeypatch.setattr(straightening, 'route_with_gains', route)
 
 
 def test_a_gentle_plan_below_the_comparison_effort_is_not_compared(monkeypatch):
     asked = []
     _stand_in_route(monkeypatch, 0.5, asked)
     result = plan(*_FIGURE_1, mode='gentle', duration=1.0)
-    assert result.effort * result.duration < planner_module.ROUTE_COMPARISON_EFFORT
+    assert result.effort * result.duration < SETTINGS.route_comparison_effort
     assert result.reason == '1 segment in one chart tan,R,S'
     assert asked == []
 
@@ -349,10 +354,11 @@ def test_the_gentle_comparison_keeps_the_plan_of_less_effort(monkeypatch, factor
     # pieces stand in for the route's, their efforts scaled.
     # Not warped: the stand-in scales the efforts of the summaries.
     first = plan(*_FIGURE_1, mode='gentle', duration=1.0, time_warp=False)
-    monkeypatch.setattr(planner_module, 'ROUTE_COMPARISON_EFFORT', 0.0)
+    settings = replace(SETTINGS, route_comparison_effort=0.0)
     asked = []
     _stand_in_route(monkeypatch, factor, asked)
-    result = plan(*_FIGURE_1, mode='gentle', duration=1.0, time_warp=False)
+    result = plan(*_FIGURE_1, mode='gentle', duration=1.0, time_warp=False,
+                  settings=settings)
     assert asked == [f'the gentle plan ({first.reason}) has effort {first.effort:.4g} '
                      f'({first.effort:.4g} on the unit model at 1 s, more than 0)']
     if kept == 'first':
@@ -370,10 +376,11 @@ def test_the_comparison_threshold_is_on_the_effort_at_one_second(monkeypatch, du
     # of it, the plan is compared at any duration (at 4 s its effort alone is below).
     first = plan(*_FIGURE_1, mode='gentle', duration=duration, time_warp=False)
     at_one_second = first.effort * duration
-    monkeypatch.setattr(planner_module, 'ROUTE_COMPARISON_EFFORT', 0.5 * at_one_second)
+    settings = replace(SETTINGS, route_comparison_effort=0.5 * at_one_second)
     asked = []
     _stand_in_route(monkeypatch, 0.5, asked)
-    result = plan(*_FIGURE_1, mode='gentle', duration=duration, time_warp=False)
+    result = plan(*_FIGURE_1, mode='gentle', duration=duration, time_warp=False,
+                  settings=settings)
     assert asked == [f'the gentle plan ({first.reason}) has effort {first.effort:.4g} '
                      f'({at_one_second:.4g} on the unit model at 1 s, more than '
                      f'{0.5 * at_one_second:g})']
@@ -407,7 +414,7 @@ def test_the_route_stops_at_its_safety_net():
 
 
 @pytest.mark.timeout(300)
-def test_the_route_ends_at_a_goal_where_psi_is_steep(monkeypatch):
+def test_the_route_ends_at_a_goal_where_psi_is_steep():
     """Five-trailer pair 429 of the benchmark: its last piece's KR end, mapped back, is checked.
 
     Without that check and the correcting span (tolerances raised to infinity) the
@@ -415,11 +422,10 @@ def test_the_route_ends_at_a_goal_where_psi_is_steep(monkeypatch):
     the goal, and the planner refuses its own plan; with them, the end is exact.
     """
     start, goal = _benchmark_pair(5, 85)
-    monkeypatch.setattr(planner_module, '_PIECE_END_TOLERANCE', math.inf)
-    monkeypatch.setattr(planner_module, '_ROUTE_END_TOLERANCE', math.inf)
+    unchecked = replace(SETTINGS, piece_end_tolerance=math.inf,
+                        route_end_tolerance=math.inf)
     with pytest.raises(PlanningError, match='planned end configuration misses the goal by'):
-        plan(start, goal, mode='minimal', duration=1.0, max_charts=2)
-    monkeypatch.undo()
+        plan(start, goal, mode='minimal', duration=1.0, max_charts=2, settings=unchecked)
     result = plan(start, goal, mode='minimal', duration=1.0, max_charts=2)
     assert result.reason.startswith('straightening route of ')
     assert configuration_error(result.segments[-1].configuration(
@@ -432,17 +438,17 @@ def test_a_motion_piece_whose_path_overflows_is_unreachable_not_a_bad_input(monk
     """ψ overflowing inside a piece's checks is that piece's failure (five-trailer pair 399)."""
     a = _configuration(0.1, [0.2, -0.1])
     b = drive_forward(a, 0.5, MeanHeading())
-    piece = planner_module._motion_piece(a, b, 0.5, False, MeanHeading(), 1.0, True)
+    piece = straightening.motion_piece(SETTINGS, a, b, 0.5, False, MeanHeading(), True)
     assert configuration_error(piece.chart.psi(piece.trajectory.end), b) <= 1e-9
 
     def overflow(*args, **kwargs):
         raise ConfigurationError('KR coordinates too large: psi overflows to a non-finite '
                                  'configuration')
 
-    monkeypatch.setattr(planner_module, '_check_margin', overflow)
+    monkeypatch.setattr(straightening, 'check_margin', overflow)
     with pytest.raises(UnreachableError, match='leaves the chart numerically: KR coordinates '
                        'too large'):
-        planner_module._motion_piece(a, b, 0.5, False, MeanHeading(), 1.0, True)
+        straightening.motion_piece(SETTINGS, a, b, 0.5, False, MeanHeading(), True)
 
 
 # Case 24 of compare.py's three-trailer cases: no chain of charts plans it, and the
@@ -455,13 +461,18 @@ _LONG_MIDDLE = ([-0.10320228222094086, -0.0491407160839501, 0.8180655314529968,
 _GENTLE_MIDDLE_REASON = 'straightening route: a gentle span between the straightened trains'
 
 
+def _context():
+    """Return a gentle-mode search context of the default budget, folds refused."""
+    return SearchContext('gentle', 1.0, DEFAULT_BUDGET, allow_fold=False)
+
+
 def _tracked(result):
     """Whether a route plan's middle is the tracked one (pieces driven onto the line)."""
     return any('onto the line' in segment.reason for segment in result.segments)
 
 
 @pytest.mark.timeout(300)
-def test_the_gentle_route_plans_its_middle_as_one_gentle_span(monkeypatch):
+def test_the_gentle_route_plans_its_middle_as_one_gentle_span():
     start, goal = (np.array(v) for v in _LONG_MIDDLE)
     result = plan(start, goal, mode='gentle', duration=1.0)
     match = re.search(r'minimal mode but the middle \(forward [0-9.]+ hitch lengths from the '
@@ -475,8 +486,8 @@ def test_the_gentle_route_plans_its_middle_as_one_gentle_span(monkeypatch):
     assert configuration_error(trajectory.final, goal) <= 1e-7
     # Without the gentle middle: the tracked one, of the travel the reason gave, and of
     # more effort.
-    monkeypatch.setattr(planner_module, '_GENTLE_MIDDLE_TRAILERS', 0)
-    tracked = plan(start, goal, mode='gentle', duration=1.0)
+    tracked = plan(start, goal, mode='gentle', duration=1.0,
+                   settings=replace(SETTINGS, gentle_middle_trailers=0))
     assert _tracked(tracked)
     assert f', {match.group(2)} in the middle, ' in tracked.reason
     assert result.effort < 0.5 * tracked.effort
@@ -485,14 +496,14 @@ def test_the_gentle_route_plans_its_middle_as_one_gentle_span(monkeypatch):
 @pytest.mark.timeout(300)
 def test_the_gentle_middle_is_kept_only_where_it_costs_less(monkeypatch):
     start, goal = (np.array(v) for v in _LONG_MIDDLE)
-    original = planner_module._effort_at_one_second
+    original = straightening.effort_at_one_second
 
     def gentle_middle_costs_more(pieces, hitch_length, warp=True):
         if any(piece.reason == _GENTLE_MIDDLE_REASON for piece in pieces):
             return math.inf
         return original(pieces, hitch_length, warp)
 
-    monkeypatch.setattr(planner_module, '_effort_at_one_second', gentle_middle_costs_more)
+    monkeypatch.setattr(straightening, 'effort_at_one_second', gentle_middle_costs_more)
     result = plan(start, goal, mode='gentle', duration=1.0)
     assert _tracked(result)
     assert 'gentle span' not in result.reason
@@ -505,7 +516,7 @@ def test_the_minimal_route_never_plans_a_gentle_middle(monkeypatch):
     def refuse(*_args):
         raise AssertionError('the gentle middle was planned in minimal mode')
 
-    monkeypatch.setattr(planner_module, '_gentle_middle', refuse)
+    monkeypatch.setattr(straightening, 'gentle_middle', refuse)
     result = plan(start, goal, mode='minimal', duration=1.0)
     assert result.reason.startswith('straightening route of ')
     assert _tracked(result)
@@ -513,14 +524,14 @@ def test_the_minimal_route_never_plans_a_gentle_middle(monkeypatch):
 
 def _failing_tracked_middle(monkeypatch):
     """Make every span of the route's tracked middle (line tracking, the join) fail."""
-    original = planner_module._route_span_pieces
+    original = straightening.route_span_pieces
 
-    def pieces(span, *args, **kwargs):
+    def pieces(ctx, span, *args, **kwargs):
         if span[2] is None or isinstance(span[2], LineTracking):
             raise UnreachableError('stand-in failure of the tracked middle')
-        return original(span, *args, **kwargs)
+        return original(ctx, span, *args, **kwargs)
 
-    monkeypatch.setattr(planner_module, '_route_span_pieces', pieces)
+    monkeypatch.setattr(straightening, 'route_span_pieces', pieces)
 
 
 @pytest.mark.timeout(300)
@@ -539,17 +550,16 @@ def test_a_route_whose_two_middles_fail_names_both(monkeypatch):
     start, goal = (np.array(v) for v in _LONG_MIDDLE)
     _failing_tracked_middle(monkeypatch)
 
-    def no_gentle_middle(a, b, hitch_length, budget, allow_fold, failures):
-        failures.append('stand-in failure of the gentle middle')
+    def no_gentle_middle(ctx, a, b):
+        ctx.failed(UnreachableError('stand-in failure of the gentle middle'))
         return None
 
-    monkeypatch.setattr(planner_module, '_gentle_middle', no_gentle_middle)
+    monkeypatch.setattr(straightening, 'gentle_middle', no_gentle_middle)
     with pytest.raises(UnreachableError, match=r'^span \d+ of \d+ \(forward from the start; '
                        r'forward [0-9.]+ from the start, [0-9.]+ in the middle, [0-9.]+ from '
                        r'the goal\): stand-in failure of the tracked middle; the gentle middle '
                        r'failed too: stand-in failure of the gentle middle$'):
-        planner_module._plan_route(start, goal, 'gentle', 1.0, DEFAULT_BUDGET, False,
-                                   'a test')
+        straightening.plan_route(_context(), start, goal, 'a test')
 
 
 @pytest.mark.parametrize('error', [np.linalg.LinAlgError('singular matrix'),
@@ -557,16 +567,15 @@ def test_a_route_whose_two_middles_fail_names_both(monkeypatch):
 def test_a_gentle_middle_that_raises_leaves_the_tracked_middle(monkeypatch, error):
     # The route alone, its gentle solves replaced by a failure other than UnreachableError.
     start, goal = (np.array(v) for v in _LONG_MIDDLE)
-    original = planner_module._plan_span
+    original = straightening.plan_span
 
-    def span(za, zb, mode, *args):
-        if mode == 'gentle':
+    def span(ctx, *args):
+        if ctx.mode == 'gentle':
             raise error
-        return original(za, zb, mode, *args)
+        return original(ctx, *args)
 
-    monkeypatch.setattr(planner_module, '_plan_span', span)
-    pieces, reason = planner_module._plan_route(start, goal, 'gentle', 1.0,
-                                                DEFAULT_BUDGET, False, 'a test')
+    monkeypatch.setattr(straightening, 'plan_span', span)
+    pieces, reason = straightening.plan_route(_context(), start, goal, 'a test')
     assert re.search(r', [0-9.]+ in the middle, ', reason), reason
     assert 'gentle span' not in reason
     assert any('onto the line' in piece.reason for piece in pieces)

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from trailer_planner_ros.core import ChartDomainError, Pattern
-from trailer_planner_ros.core.planner import (_MOTION_NODES, _joint_score, _motion_piece,
-                                              select_chart)
+from trailer_planner_ros.core.chart_choice import joint_score as _joint_score, select_chart
+from trailer_planner_ros.core.settings import SETTINGS
+from trailer_planner_ros.core.straightening import motion_piece
 from trailer_planner_ros.core.route import MeanHeading, drive_forward, forward_motion
 
 #: A five-trailer pair (unit model) where the best-scoring kind of some joint leaves no
@@ -110,12 +111,13 @@ def test_motion_piece_takes_a_chart_that_holds_the_motion():
     # the motion's nodes too.
     a = np.array([0.0, 0.0, -0.689, -2.342, -3.209, -2.212, -2.466, -4.351])
     b = drive_forward(a, 0.03125, MeanHeading())
-    nodes = 0.5 - 0.5 * np.cos(np.pi * (np.arange(_MOTION_NODES) + 0.5) / _MOTION_NODES)
+    count = SETTINGS.motion_nodes
+    nodes = 0.5 - 0.5 * np.cos(np.pi * (np.arange(count) + 0.5) / count)
     motion = forward_motion(a, 0.03125, nodes, False, MeanHeading())
     ends = select_chart(a, b)
     with pytest.raises(ChartDomainError, match='outside chart'):
         ends.feedback(motion)
-    piece = _motion_piece(a, b, 0.03125, False, MeanHeading(), 1.0, False)
+    piece = motion_piece(SETTINGS, a, b, 0.03125, False, MeanHeading(), False)
     assert piece.chart.pattern != ends.pattern
     assert np.min(piece.chart.margins(motion)) > 0.0
     assert piece.margin >= 1e-3

@@ -1,5 +1,6 @@
 """Tests of the closed-loop gain (core/sensitivity.py) and of its use by the planner."""
 
+from dataclasses import replace
 import json
 import math
 
@@ -10,7 +11,7 @@ from trailer_planner_ros import conversions
 from trailer_planner_ros.core import (MAX_CLOSED_LOOP_GAIN, ChartDomainError,
                                       ConfigurationError, UnreachableError, closed_loop_gain,
                                       execute, plan, segment_sensitivity)
-from trailer_planner_ros.core import planner as planner_module
+from trailer_planner_ros.core.settings import SETTINGS
 
 FIGURE_1 = ([0.0, 0.0, 0.0, 0.0, math.pi / 4], [0.0, 1.0, 0.0, math.pi / 4, 3 * math.pi / 4])
 ONE_TRAILER = ([0.0, 0.0, 0.1, 0.4], [0.8, -0.3, -0.2, 0.5])
@@ -105,11 +106,10 @@ def test_plan_response_reports_the_gain():
     assert doc['closed_loop_gain'] == pytest.approx(result.closed_loop_gain)
 
 
-def test_plans_above_the_gain_bound_are_refused(monkeypatch):
-    monkeypatch.setattr(planner_module, 'MAX_CLOSED_LOOP_GAIN', 1.0)
+def test_plans_above_the_gain_bound_are_refused():
     with pytest.raises(UnreachableError, match=r'amplifies a perturbation by .*at most 1 is '
                                                r'accepted.* by more than 1e-12\)'):
-        plan(*FIGURE_1, duration=1.0)
+        plan(*FIGURE_1, duration=1.0, settings=replace(SETTINGS, max_closed_loop_gain=1.0))
 
 
 # Pair 112 of the 500-pair benchmark (three trailers, a chain of three segments, effort

@@ -154,13 +154,13 @@ def test_adaptive_rules_in_lockstep_equal_each_rule_alone():
 
 
 def test_candidate_summaries_are_the_summaries_and_isolate_an_overflow(monkeypatch):
-    from trailer_planner_ros.core import planner
+    from trailer_planner_ros.core.one_chart import candidate_summaries
     items = _segments(2, 3, seed=4)
     chart = items[0][0]
     # (the ranking evaluates candidates of one chart; these share its pattern)
     candidates = [(trajectory, 'x') for _, trajectory in items]
     alone = [unit_summaries([(chart, trajectory)], 1.3)[0] for trajectory, _ in candidates]
-    together = planner._candidate_summaries(chart, candidates, 1.3)
+    together = candidate_summaries(chart, candidates, 1.3)
     for got, want in zip(together, alone):
         assert got == pytest.approx(want, rel=1e-13)
     # A path whose psi overflows (stand-in: its evaluation raises as psi would): inf
@@ -174,7 +174,7 @@ def test_candidate_summaries_are_the_summaries_and_isolate_an_overflow(monkeypat
         return commands_many(members, grids)
 
     monkeypatch.setattr(segment_module, 'unit_commands_many', overflowing)
-    mixed = planner._candidate_summaries(chart, candidates, 1.3)
+    mixed = candidate_summaries(chart, candidates, 1.3)
     assert mixed[1] == (math.inf, math.inf, math.inf)
     assert mixed[0] == pytest.approx(alone[0], rel=1e-13)
     assert mixed[2] == pytest.approx(alone[2], rel=1e-13)

@@ -46,7 +46,8 @@ import numpy as np
 
 from trailer_planner_ros import __version__
 from trailer_planner_ros.core import (BUDGETS, MODES, TIME_LIMIT, Plan, TrailerPlannerError,
-                                      clear_chart_cache, execute, plan as make_plan)
+                                      clear_chart_cache, error_name, execute,
+                                      plan as make_plan)
 
 __all__ = ['main', 'parse_value', 'build_parser', 'CliError']
 
@@ -507,7 +508,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as exc:
         message = _one_line(exc)
     except TrailerPlannerError as exc:
-        message = f'{type(exc).__name__}: {_one_line(exc)}'
+        message = f'{error_name(exc)}: {_one_line(exc)}'
     except OSError as exc:
         message = f'cannot write output: {_one_line(exc)}'
     except Exception as exc:  # noqa: BLE001  (report, never print a traceback)

@@ -82,7 +82,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import conversions, params
 from .interrupts import InterruptRecord
-from .core import ChartDomainError, ConfigurationError, Plan, TrailerPlannerError
+from .core import ChartDomainError, ConfigurationError, Plan, TrailerPlannerError, error_name
 from .core.tracking import Tracker, TrackingLaw, period_command
 from .integration import integrate_commands, rk4
 from .planning_process import PlanningAborted, PlanningProcess, PlanningProcessError
@@ -978,7 +978,7 @@ class TrailerPlannerNode(Node):
             if preempted:
                 self._fail(f'replanning for {origin} failed: {exc}')
             named = isinstance(exc, (TrailerPlannerError, PlanningProcessError))
-            kind = type(exc).__name__ if named else 'InvalidPlan'
+            kind = error_name(exc) if named else 'InvalidPlan'
             raise _PlanRefused(kind, str(exc)) from None
         if not self._install(plan, goal, 0, visuals_now=not answer_first, token=token, note=(
                 f'executing a {plan.duration:.3f} s plan '

@@ -33,6 +33,7 @@ import threading
 from typing import Iterator
 
 from .errors import ConfigurationError, UnreachableError
+from .failures import Failure
 
 __all__ = ['BUDGETS', 'DEFAULT_BUDGET', 'SearchBudget', 'WorkExhausted', 'allowance',
            'check_units', 'gentle_step_units', 'resolve_budget', 'spend', 'steps_spent']
@@ -66,7 +67,7 @@ class SearchBudget:
     minimal_iterations : int
         Newton iterations per start.
     via_points : int
-        Fixed via points tried per chart (:func:`.planner._via_points` lists 24).
+        Fixed via points tried per chart (:func:`.one_chart.via_points` lists 24).
     meeting_attempts : int
         Seeds of the meeting-point search per chart (minimal mode).
     meeting_points : int
@@ -206,6 +207,11 @@ class WorkExhausted(UnreachableError):
     def __reduce__(self) -> tuple:
         """Pickle with the stage and size (errors travel from the planning process)."""
         return (type(self), (self.stage, self.steps))
+
+    @property
+    def failure(self) -> Failure:
+        """The failure's record (:mod:`.failures`): kind ``'budget'``, the stage."""
+        return Failure('budget', str(self), params=(self.stage,))
 
 
 class _Share:

@@ -15,6 +15,7 @@ __all__ = [
     'UnreachableError',
     'PlanningError',
     'PlanningTimeout',
+    'error_name',
 ]
 
 
@@ -82,3 +83,16 @@ class PlanningTimeout(TrailerPlannerError):
     def __reduce__(self) -> tuple:
         """Pickle with the stage and limit (errors travel from the planning process)."""
         return (type(self), (self.stage, self.limit))
+
+
+def error_name(error: BaseException) -> str:
+    """Return the name of the public class of ``error`` that a user is told.
+
+    The first class of this module in ``error``'s hierarchy (internal subclasses such as
+    :class:`.failures.SearchFailure` and :class:`.budget.WorkExhausted` are reported as
+    :class:`UnreachableError`); the error's own class name otherwise.
+    """
+    for cls in type(error).__mro__:
+        if cls.__module__ == __name__ and cls.__name__ in __all__:
+            return cls.__name__
+    return type(error).__name__

@@ -33,11 +33,14 @@ from typing import Callable
 import numpy as np
 
 from .chart import Chart
+from .chart_choice import select_chart
+from .checks import check_gain, check_margin
 from .errors import ConfigurationError, TrailerPlannerError
 from .gentle import gentle_controls
 from .plan import Plan
 from .quadrature import kr_trajectory
 from .segment import Segment
+from .settings import SETTINGS
 from .timing import Piece, time_scaling
 
 __all__ = ['LocalPlan', 'LOCAL_FRAMES', 'LOCAL_MAX_ITERATIONS', 'TurnedSegment',
@@ -222,8 +225,6 @@ def plan_local(za: np.ndarray, zb: np.ndarray, hitch_length: float = 1.0,
     ConfigurationError
         Malformed configurations.
     """
-    from .planner import ACCEPT_MARGIN, _check_gain, _check_margin, select_chart
-
     za = np.asarray(za, dtype=float)
     zb = np.asarray(zb, dtype=float)
     if za.shape != zb.shape or za.ndim != 1 or za.size < 3 \
@@ -237,7 +238,8 @@ def plan_local(za: np.ndarray, zb: np.ndarray, hitch_length: float = 1.0,
         a, b = rotate(za, angle), rotate(zb, angle)
         try:
             piece = _frame_piece(a, b, hitch_length, max_iterations, generic_seeds,
-                                 select_chart, _check_margin, _check_gain, ACCEPT_MARGIN)
+                                 select_chart, check_margin, check_gain,
+                                 SETTINGS.accept_margin)
             effort = time_scaling([piece], hitch_length, 1.0, None, None, warp=True)[1]
         except (TrailerPlannerError, np.linalg.LinAlgError) as exc:
             tried.append((angle, f'failed: {exc}'))

@@ -24,8 +24,8 @@ violent have large gains; their closed loop misses the goal even on a perfect mo
 Re-anchored execution (:func:`.execution.execute`'s default) corrects every segment's
 controls from the state that reaches its start, which removes the error carried into
 it: there each segment's own gain is what counts (the planner holds each to
-:data:`.planner.MAX_CLOSED_LOOP_GAIN`), and the gain of a chain describes execution
-without re-anchoring.
+``max_closed_loop_gain`` of :mod:`.settings`), and the gain of a chain describes
+execution without re-anchoring.
 """
 
 from __future__ import annotations

@@ -57,6 +57,7 @@ from numpy.typing import ArrayLike
 from . import clock
 from .budget import spend
 from .errors import ConfigurationError, PlanningError, UnreachableError
+from .failures import Failure, SearchFailure
 from .kumpera_ruiz import SingularLike, endpoint_u1_degrees, normalize_singular, u2_coordinate
 from .pattern import float_array
 from .quadrature import PolynomialControls, endpoint_map, validate_point
@@ -228,10 +229,19 @@ def _check_positive_float(value: float | None, name: str, allow_none: bool = Fal
     return out
 
 
-def _overflow(what: str) -> UnreachableError:
-    """Build the error for KR data whose end-point map leaves double precision."""
-    return UnreachableError(f'precision: {what} overflows double precision (KR points or '
-                            f'controls too large); insert a via point or rescale')
+def _unreachable(kind: str, text: str, *params: str) -> SearchFailure:
+    """Build the error of a minimal solve that fails (a :class:`.failures.Failure`)."""
+    return SearchFailure(Failure(kind, text, params=params))
+
+
+def _overflow(what: str, name: str | None = None) -> UnreachableError:
+    """Build the error for KR data whose end-point map leaves double precision.
+
+    ``name`` identifies ``what`` among the overflows where ``what`` has numbers in it.
+    """
+    return _unreachable('minimal-overflow', f'precision: {what} overflows double precision '
+                        f'(KR points or controls too large); insert a via point or rescale',
+                        what if name is None else name)
 
 
 # ---------------------------------------------------------------------------
@@ -354,11 +364,12 @@ def _affine_solution(jac_lin: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, 
     # hence its minimum-norm element and null space, is unchanged.
     row_scale = np.max(np.abs(jac_lin), axis=1)
     if not np.all(row_scale > 0.0):
-        raise UnreachableError('a linear end-point equation does not depend on u1; '
-                               'cannot solve the minimal plan')
+        raise _unreachable('minimal-linear-independent', 'a linear end-point equation does '
+                           'not depend on u1; cannot solve the minimal plan')
     u, sing, vt = np.linalg.svd(jac_lin / row_scale[:, None])
     if not sing[-1] > 1e-14 * sing[0]:
-        raise UnreachableError(
+        raise _unreachable(
+            'minimal-rank-deficient',
             f'the linear end-point equations are numerically rank-deficient (singular '
             f'values {sing[0]:.3g} … {sing[-1]:.3g} after row scaling); cannot solve '
             f'the minimal plan')
@@ -398,7 +409,8 @@ def _quadratic_roots(system: _System, row: int, a_p: np.ndarray,
     if abs(alpha) * h * h <= 1e-14 * size:
         # Degenerate leading coefficient (not expected for b0 ≠ 0): one root.
         if abs(beta) * h <= 1e-14 * size:
-            raise UnreachableError(
+            raise _unreachable(
+                'minimal-free-direction',
                 f'equation x_{eq}(1) = q_{eq} does not depend on the free direction of '
                 f'the minimal controls; the goal is not reachable with them')
         return [a_p + (-gamma / beta) * v]
@@ -407,7 +419,8 @@ def _quadratic_roots(system: _System, row: int, a_p: np.ndarray,
         if disc >= -1e-12 * (beta * beta + 4.0 * abs(alpha * gamma)):
             disc = 0.0          # tangent within rounding: one double root
         else:
-            raise UnreachableError(
+            raise _unreachable(
+                'minimal-discriminant',
                 f'goal not reachable with the minimal controls: the quadratic '
                 f'{alpha:.6g} s^2 + {beta:.6g} s + {gamma:.6g} = 0 from x_{eq}(1) = q_{eq} '
                 f'has negative discriminant {disc:.6g} (beyond the reachability '
@@ -512,9 +525,10 @@ def _solve_minimal(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray,
     b0 = float(goal[jstar] - start[jstar])
     scale = residual_scale(start, goal)
     if not math.isfinite(b0):
-        raise _overflow(f'b0 = q_{jstar + 1} - p_{jstar + 1}')
+        raise _overflow(f'b0 = q_{jstar + 1} - p_{jstar + 1}', 'b0')
     if abs(b0) <= abnormal_tolerance * scale:
-        raise UnreachableError(
+        raise _unreachable(
+            'minimal-abnormal',
             f'abnormal case b0 = 0: the u2-coordinate x_{jstar + 1} (x_{jstar + 1}\' = u2) '
             f'has q_{jstar + 1} - p_{jstar + 1} = {b0:.3g}, so the constant u2 = b0 of the '
             f'minimal plan vanishes and only abnormal trajectories remain; insert a via '
@@ -556,11 +570,12 @@ def _solve_minimal(flags: tuple[bool, ...], start: np.ndarray, goal: np.ndarray,
         # The closed form is right but double precision cannot certify it: with
         # coefficients of size |a| the end point is only known to ≈ ε |a| |J|.
         size = max(float(np.max(np.abs(a))) for a, _ in candidates)
-        raise UnreachableError(
+        raise _unreachable(
+            'minimal-precision',
             f'precision: the closed-form minimal plan ({structure.method}) misses the goal '
             f'by a relative residual {worst:.3g} > {tolerance:.3g} after polishing; its u1 '
             f'coefficients reach {size:.3g}, too violent for double precision (|b0| = '
-            f'{abs(b0):.3g}); insert a via point')
+            f'{abs(b0):.3g}); insert a via point', structure.method)
     found = _deduplicate(found)
     out = []
     for k, (a, rel, its) in enumerate(found):
@@ -619,7 +634,8 @@ def _solve_newton(system: _System, a_p: np.ndarray, null: np.ndarray, jac0: np.n
             if len(_deduplicate(found)) >= wanted:
                 break
     if not found:
-        raise UnreachableError(
+        raise _unreachable(
+            'minimal-newton',
             f'numerical solve failed: no Newton start of {tried}/{seeds} reached the goal '
             f'within {max_iterations} iterations (best relative residual {best:.3g} > '
             f'{tolerance:.3g})')
@@ -858,7 +874,7 @@ def project_to_endpoint(singular: SingularLike, p: ArrayLike, q: ArrayLike,
     undamped_steps : int
         Plain (undamped) minimum-norm Gauss–Newton steps tried first (≥ 0), for a guess
         already close to the solution: where J has singular values far below its largest
-        (1e-8 against 1 along the forward motions of :func:`.planner._motion_piece`),
+        (1e-8 against 1 along the forward motions of :func:`.straightening.motion_piece`),
         the damping keeps the residual in their directions for tens of steps, while the
         plain steps converge quadratically. The best of them is kept when it meets the
         tolerance, else the damped iteration starts from it.
