@@ -1,6 +1,6 @@
 """The 500 seeded random start/goal pairs, planned and executed in closed loop.
 
-Run: ``python bench/bench_random_pairs.py [--pairs 500] [--jobs 2] [--mode gentle]
+Run: ``python bench/bench_random_pairs.py [--pairs 500] [--first 0] [--jobs 2] [--mode gentle]
 [--budget default] [--compare OTHER.json] [--out bench/results/random_pairs]``.
 
 Pairs as in ``bench_planner.random_case``: n = 1..5 in turn, ξ in [−1, 1]², θ0 in
@@ -190,6 +190,8 @@ def main() -> int:
     """Run the pairs and write the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--pairs', type=int, default=500)
+    parser.add_argument('--first', type=int, default=0,
+                        help='index of the first pair (a run of pairs FIRST .. PAIRS - 1)')
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--mode', default='gentle')
     parser.add_argument('--time-limit', type=float, default=TIME_LIMIT,
@@ -234,7 +236,9 @@ def main() -> int:
         save(args.out + '.json', records, text)
         return 0
     machine = report.machine()
-    cases = pairs(args.pairs)
+    if not 0 <= args.first < args.pairs:
+        parser.error(f'--first must be in 0 .. {args.pairs - 1}, got {args.first}')
+    cases = pairs(args.pairs)[args.first:]
     started = time.monotonic()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         futures = [pool.submit(run_pair, case, args.mode, args.time_limit, None, args.budget)
