@@ -46,8 +46,8 @@ import numpy as np  # noqa: E402
 
 from bench_planner import random_case  # noqa: E402
 import report  # noqa: E402  (bench/report.py)
-from trailer_planner_ros.core import (TIME_LIMIT, TrailerPlannerError, execute,  # noqa: E402
-                                      plan)
+from trailer_planner_ros.core import (TIME_LIMIT, TrailerPlannerError,  # noqa: E402
+                                      error_name, execute, plan)
 from trailer_planner_ros.core.planner import configuration_error  # noqa: E402
 
 MAX_TRAILERS = 5
@@ -92,7 +92,7 @@ def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int | None =
         # last attempt (the straightening route) failed.
         reason = str(exc)
         reason = reason if len(reason) <= 600 else f'{reason[:300]} … {reason[-300:]}'
-        record.update(planned=False, error=type(exc).__name__, reason=reason,
+        record.update(planned=False, error=error_name(exc), reason=reason,
                       cpu_s=time.process_time() - began)
         return record
     record.update(planned=True, cpu_s=time.process_time() - began,
@@ -103,7 +103,7 @@ def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int | None =
         final = execute(result).final
         record['final_error'] = _error(final, goal)
     except TrailerPlannerError as exc:
-        record.update(final_error=float('inf'), execute_error=f'{type(exc).__name__}: {exc}')
+        record.update(final_error=float('inf'), execute_error=f'{error_name(exc)}: {exc}')
     if record['final_error'] > ERROR_BOUND:
         try:
             final = execute(result, rtol=REFERENCE_TOLERANCE, atol=REFERENCE_TOLERANCE,
@@ -111,7 +111,7 @@ def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int | None =
             record['reference_error'] = _error(final, goal)
         except TrailerPlannerError as exc:
             record.update(reference_error=float('inf'),
-                          reference_execute_error=f'{type(exc).__name__}: {exc}')
+                          reference_execute_error=f'{error_name(exc)}: {exc}')
     return record
 
 

@@ -350,7 +350,7 @@ def test_execute_refuses_bad_max_step(max_step):
 
 
 class _Checks:
-    """Stand-ins for the candidate checks of ``_accepted_segment``: a verdict per path."""
+    """Stand-ins for the candidate checks of ``one_chart.accepted_segment``: a verdict per path."""
 
     def __init__(self, verdicts):
         self.verdicts = verdicts  # trajectory -> None (passes) or the reason it fails

@@ -1,11 +1,12 @@
 """Structured records of what failed during a search, and the reasons made from them.
 
-Every strategy of the planner that fails raises :class:`SearchFailure`, which carries a
-:class:`Failure`: its ``kind`` (a fixed name per way of failing), the chart it concerns,
-its text, the non-numeric facts that shape that text (``params``) and the failures it
-was caused by. The record is what the search keeps; its text is what a user reads. A
-summary of many failures (:func:`chain_failure`) groups them by :attr:`Failure.group`,
-i.e. by kind, facts and causes, whatever their numbers and charts.
+A strategy of the planner that fails raises an :class:`.errors.UnreachableError`, as a
+rule a :class:`SearchFailure`, which carries a :class:`Failure`: its ``kind`` (a fixed
+name per way of failing), the chart it concerns, its text, the non-numeric facts that
+shape that text (``params``) and the failures it was caused by. The record is what the
+search keeps; its text is what a user reads. A summary of many failures
+(:func:`chain_failure`) groups them by :attr:`Failure.group`, i.e. by kind, facts and
+causes, whatever their numbers and charts.
 """
 
 from __future__ import annotations
@@ -72,11 +73,25 @@ class SearchFailure(UnreachableError):
 
 
 def failure_of(error: BaseException) -> Failure:
-    """Return the record of ``error``: its own, or one of kind ``type(error).__name__``."""
+    """Return the record of an error.
+
+    Parameters
+    ----------
+    error : BaseException
+        An error of the search.
+
+    Returns
+    -------
+    Failure
+        The error's own record (:class:`SearchFailure`, :class:`.budget.WorkExhausted`),
+        else a record of kind ``type(error).__name__`` and detail ``str(error)``: errors
+        raised outside the search (an overflowing path, a point outside a chart) are
+        grouped by their class.
+    """
     record = getattr(error, 'failure', None)
     if isinstance(record, Failure):
         return record
-    return Failure(type(error).__name__, str(error) or type(error).__name__)
+    return Failure(type(error).__name__, str(error))
 
 
 def short(text: str, limit: int = 300) -> str:
@@ -91,20 +106,33 @@ _CHAIN_HEAD = 'goal not reached within the chain limit (the most spans of a chai
 def chain_failure(failures: list[Failure]) -> Failure:
     """Return the failure of a chain search from the failures of its spans.
 
-    One failed span: its text. Several: their number, the first one's text (why a chain
-    was needed), and the three most frequent groups of failures (:attr:`Failure.group`),
-    each as 'k x <its first failure's detail>', cut to 300 characters each.
+    Parameters
+    ----------
+    failures : list of Failure
+        The failed spans, in order (at least one).
+
+    Returns
+    -------
+    Failure
+        Kind ``'chain'``. One failed span: the chain limit, then its text. Several: their
+        number, the first one's text (why a chain was needed), and the three most
+        frequent groups of failures (:attr:`Failure.group`), each as 'k x <its first
+        failure's detail>', cut to 300 characters each.
+
+    Raises
+    ------
+    ValueError
+        No failure given.
     """
     if not failures:
         raise ValueError('chain_failure needs at least one failure')
     if len(failures) == 1:
-        return Failure('chain', failures[0].text, where=f'{_CHAIN_HEAD}: ',
-                       causes=(failures[0],))
+        return Failure('chain', f'{_CHAIN_HEAD}: {failures[0].text}', causes=(failures[0],))
     groups: dict[tuple[Any, ...], list[Failure]] = {}
     for failure in failures:
         groups.setdefault(failure.group, []).append(failure)
     ranked = sorted(groups.values(), key=len, reverse=True)[:3]
     parts = '; '.join(f'{len(group)} x {short(group[0].detail)}' for group in ranked)
-    return Failure('chain', f'{len(failures)} spans failed, the first because '
-                   f'{short(failures[0].text)}; most often: {parts}',
-                   where=f'{_CHAIN_HEAD}; ', causes=tuple(failures))
+    return Failure('chain', f'{_CHAIN_HEAD}; {len(failures)} spans failed, the first '
+                   f'because {short(failures[0].text)}; most often: {parts}',
+                   causes=tuple(failures))

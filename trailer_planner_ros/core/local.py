@@ -35,12 +35,12 @@ import numpy as np
 from .chart import Chart
 from .chart_choice import select_chart
 from .checks import check_gain, check_margin
-from .errors import ConfigurationError, TrailerPlannerError
+from .errors import ConfigurationError, TrailerPlannerError, UnreachableError
 from .gentle import gentle_controls
 from .plan import Plan
 from .quadrature import kr_trajectory
 from .segment import Segment
-from .settings import SETTINGS
+from .settings import SETTINGS, PlannerSettings
 from .timing import Piece, time_scaling
 
 __all__ = ['LocalPlan', 'LOCAL_FRAMES', 'LOCAL_MAX_ITERATIONS', 'TurnedSegment',
@@ -196,7 +196,8 @@ def local_frames(za: np.ndarray, zb: np.ndarray, count: int = LOCAL_FRAMES) -> l
 def plan_local(za: np.ndarray, zb: np.ndarray, hitch_length: float = 1.0,
                check: Check | None = None, frames: int = LOCAL_FRAMES,
                max_iterations: int = LOCAL_MAX_ITERATIONS,
-               generic_seeds: int | None = LOCAL_GENERIC_SEEDS) -> LocalPlan | None:
+               generic_seeds: int | None = LOCAL_GENERIC_SEEDS,
+               settings: PlannerSettings = SETTINGS) -> LocalPlan | None:
     """Plan a local move in one gentle segment, in the frame where it costs least.
 
     Parameters
@@ -213,6 +214,9 @@ def plan_local(za: np.ndarray, zb: np.ndarray, hitch_length: float = 1.0,
         Bound on each frame's gentle search.
     generic_seeds : int, optional
         Generic seeds of each frame's gentle search (None: the gentle module's default).
+    settings : PlannerSettings
+        The planner's tuned constants (the checks' margin, samples and gain bound, the
+        chart selection's evaluations).
 
     Returns
     -------
@@ -238,8 +242,7 @@ def plan_local(za: np.ndarray, zb: np.ndarray, hitch_length: float = 1.0,
         a, b = rotate(za, angle), rotate(zb, angle)
         try:
             piece = _frame_piece(a, b, hitch_length, max_iterations, generic_seeds,
-                                 select_chart, check_margin, check_gain,
-                                 SETTINGS.accept_margin)
+                                 settings)
             effort = time_scaling([piece], hitch_length, 1.0, None, None, warp=True)[1]
         except (TrailerPlannerError, np.linalg.LinAlgError) as exc:
             tried.append((angle, f'failed: {exc}'))
@@ -253,16 +256,13 @@ def plan_local(za: np.ndarray, zb: np.ndarray, hitch_length: float = 1.0,
 
 
 def _frame_piece(a: np.ndarray, b: np.ndarray, hitch_length: float, max_iterations: int,
-                 generic_seeds: int | None, select_chart: Callable, check_margin: Callable,
-                 check_gain: Callable, accept_margin: float) -> Piece:
+                 generic_seeds: int | None, settings: PlannerSettings) -> Piece:
     """Return the checked gentle piece from a to b in their common chart (one frame).
 
     Raises a TrailerPlannerError (or LinAlgError) when there is no common chart, the
     gentle search finds nothing, or the path fails a check.
     """
-    from .errors import UnreachableError
-
-    chart: Chart | None = select_chart(a, b)
+    chart: Chart | None = select_chart(a, b, evaluations=settings.select_evaluations)
     if chart is None:
         raise UnreachableError('no chart holds start and goal in this frame')
     p, q = chart.phi(a), chart.phi(b)
@@ -271,7 +271,7 @@ def _frame_piece(a: np.ndarray, b: np.ndarray, hitch_length: float, max_iteratio
     if result is None:
         raise UnreachableError(f'no gentle plan in chart {chart.pattern}')
     trajectory = kr_trajectory(chart.pattern.singular, p, result.controls)
-    floor = min(accept_margin, 0.5 * float(np.min(chart.margins(np.stack([a, b])))))
-    margin = check_margin(chart, trajectory, floor)
-    gain = check_gain(chart, trajectory)
+    floor = min(settings.accept_margin, 0.5 * float(np.min(chart.margins(np.stack([a, b])))))
+    margin = check_margin(chart, trajectory, floor, settings.check_samples)
+    gain = check_gain(chart, trajectory, bound=settings.max_closed_loop_gain)
     return Piece(chart, trajectory, 'local move in one chart', 'gentle', gain, margin)

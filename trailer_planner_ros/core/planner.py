@@ -45,9 +45,10 @@ trailer system *exactly* (to rounding) from ``start`` to ``goal``. The steps:
    driven a little further along the line, and the plan follows the goal's motions
    backwards (:mod:`.straightening`). Each piece of a motion is its own KR controls
    fitted by polynomials and corrected onto the exact end point (else halved along the
-   motion, and at the last planned like any span). In the gentle mode (up to four
-   trailers) the middle is also planned as one gentle span between the straightened
-   trains, and the route keeps the middle of less effort.
+   motion, and at the last planned like any span). In the gentle mode (up to
+   ``settings.gentle_middle_trailers`` trailers) the middle is also planned as one
+   gentle span between the straightened trains, and the route keeps the middle of less
+   effort.
 5c. **Gentle plans against the route.** In the gentle mode, a plan found in one chart
    or a chain of charts whose effort is high (above ``settings.route_comparison(n)`` on
    the unit model at a duration of 1 s: gentle segments that graze chart boundaries) is

@@ -1,6 +1,6 @@
 """Way points along a feasible motion: driving forward until the train is straight.
 
-The chains of :mod:`.planner` cut the straight line between two configurations in
+The chains of :mod:`.chain` cut the straight line between two configurations in
 (ξ, θ0, hitch angles). That line is not a motion of the trailer system, and for four or
 more trailers its pieces are far from any: in the chart of a span, the top KR
 coordinates (derivatives of the last trailer's path of order up to n + 1) differ by

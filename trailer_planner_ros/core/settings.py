@@ -117,8 +117,12 @@ class PlannerSettings:
                     'piece_end_tolerance')
         for name in positive:
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and value > 0):
+            if not (_is_number(value) and value > 0):
                 raise ConfigurationError(f'PlannerSettings.{name} must be > 0, got {value!r}')
+        for name in ('route_comparison_effort', 'route_comparison_effort_one_trailer'):
+            value = getattr(self, name)
+            if not (_is_number(value) and value >= 0):
+                raise ConfigurationError(f'PlannerSettings.{name} must be >= 0, got {value!r}')
         counts = ('grid_samples', 'check_samples', 'select_evaluations', 'motion_nodes',
                   'motion_degree', 'motion_iterations', 'motion_samples')
         for name in counts:
@@ -131,7 +135,8 @@ class PlannerSettings:
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
                 raise ConfigurationError(f'PlannerSettings.{name} must be an integer >= 0, '
                                          f'got {value!r}')
-        if not self.route_gains or not all(g > 0 for g in self.route_gains):
+        if not (isinstance(self.route_gains, tuple) and self.route_gains
+                and all(_is_number(g) and g > 0 for g in self.route_gains)):
             raise ConfigurationError(f'PlannerSettings.route_gains must be positive gains, got '
                                      f'{self.route_gains!r}')
 
@@ -139,6 +144,12 @@ class PlannerSettings:
         """Return the effort at 1 s above which a gentle plan is compared with the route."""
         return (self.route_comparison_effort_one_trailer if trailers == 1
                 else self.route_comparison_effort)
+
+
+def _is_number(value: object) -> bool:
+    """Whether ``value`` is a real number (not a bool, not NaN)."""
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and value == value)
 
 
 #: The settings every planning call uses unless given others.

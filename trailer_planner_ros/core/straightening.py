@@ -236,7 +236,8 @@ def gentle_middle(ctx: SearchContext, a: np.ndarray, b: np.ndarray) -> list[Piec
         raise
     except (TrailerPlannerError, np.linalg.LinAlgError) as exc:
         # Any failure, an overflowing path too, leaves the tracked middle in place.
-        ctx.failed(exc)
+        record = failure_of(exc)
+        ctx.failed(record if record.detail else Failure(record.kind, record.kind))
         return None
     for piece in pieces:
         piece.reason = 'straightening route: a gentle span between the straightened trains'

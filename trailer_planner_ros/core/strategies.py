@@ -43,7 +43,7 @@ __all__ = ['ChainOfCharts', 'LocalMove', 'Move', 'Outcome', 'STRATEGIES', 'Strat
            'StraighteningRoute', 'compare_with_route', 'search']
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Move:
     """The unit-model move every strategy plans.
 
@@ -109,7 +109,8 @@ class LocalMove:
             return None
         try:
             with allowance(int(ctx.budget.local_share * ctx.budget.steps), 'the local planner'):
-                local = plan_local(move.start, move.goal, ctx.hitch_length, clock.check)
+                local = plan_local(move.start, move.goal, ctx.hitch_length, clock.check,
+                                   settings=ctx.settings)
         except UnreachableError:
             return None
         if local is None:
@@ -160,7 +161,9 @@ class StraighteningRoute:
         """Plan the route; None where it does not apply (no trailer, or ``route`` off)."""
         if not move.route_applies:
             return None
-        because = f'the chain failed: {short(failed[-1].text)}' if failed else 'asked for'
+        # The route follows the chain of charts, which always applies: its failure is
+        # the last one.
+        because = f'the chain failed: {short(failed[-1].text)}'
         pieces, reason = straightening.route_with_gains(ctx, move.start, move.goal, because)
         return Outcome(pieces, reason, True)
 
@@ -172,8 +175,25 @@ STRATEGIES: tuple[Strategy, ...] = (LocalMove(), ChainOfCharts(), StraighteningR
 def search(ctx: SearchContext, move: Move) -> Outcome:
     """Try :data:`STRATEGIES` in order; return the first plan (the module's rule).
 
-    Raises the only failure as it is, or a :class:`.failures.SearchFailure` listing
-    every failure in order ('…; then …').
+    Parameters
+    ----------
+    ctx : SearchContext
+        The call's shared context (its record of failures fills up).
+    move : Move
+        The unit-model move.
+
+    Returns
+    -------
+    Outcome
+        The first strategy's plan that is not None.
+
+    Raises
+    ------
+    UnreachableError
+        The only failure as it is, or a :class:`.failures.SearchFailure` listing every
+        failure in order ('…; then …').
+    PlanningTimeout
+        The safety net ran out.
     """
     failed: list[Failure] = []
     errors: list[UnreachableError] = []
@@ -199,6 +219,26 @@ def compare_with_route(ctx: SearchContext, move: Move, outcome: Outcome,
                        warp: bool = True) -> Outcome:
     """Gentle mode: return the charts' plan, or the route's where it costs less.
 
+    Parameters
+    ----------
+    ctx : SearchContext
+        The call's shared context.
+    move : Move
+        The unit-model move.
+    outcome : Outcome
+        The plan found in the charts.
+    timing : tuple
+        The plan's (duration, max_speed, max_yaw_rate), each None or > 0.
+    warp : bool
+        Whether the plan is warped.
+
+    Returns
+    -------
+    Outcome
+        ``outcome`` or the route's plan.
+
+    Notes
+    -----
     ``timing`` is the plan's (duration, max_speed, max_yaw_rate) and ``warp`` whether it
     is warped; the efforts compared are those of :func:`.timing.time_scaling`, as each
     plan will be timed (∫(v1² + v2²) dt at each plan's own duration: with velocity limits
