@@ -167,8 +167,8 @@ def test_every_bad_input_is_refused_with_its_reason_then_the_node_plans(harness)
     def logged(text):
         return wait_until(lambda: any(text in m.msg for m in logs), 5)
 
-    def refused(kind, text):
-        response = harness.trigger(plan)
+    def refused(kind, text, timeout=10.0):
+        response = harness.trigger(plan, timeout)
         assert not response.success
         doc = json.loads(response.message)
         assert doc['error'] == kind and text in doc['reason'], doc
@@ -191,7 +191,8 @@ def test_every_bad_input_is_refused_with_its_reason_then_the_node_plans(harness)
     assert wait_until(lambda: node._latest is not None, 5)
     assert node.set_parameters([Parameter('goal', value=[0.0, 0.0, 0.0, 0.0, math.pi])])[
         0].successful
-    refused('UnreachableError', 'goal not reached')
+    # (a whole search before it fails: seconds of CPU, more on a loaded machine)
+    refused('UnreachableError', 'goal not reached', timeout=90.0)
     assert wait_until(lambda: node._stale_reason(node._latest, node._now_ns()), 3)
     refused('StaleConfiguration', 'configuration is stale')
     # Still working: a valid configuration and goal give a plan that executes.
