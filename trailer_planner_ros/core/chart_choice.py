@@ -38,10 +38,15 @@ def select_chart(za: np.ndarray, zb: np.ndarray, through: np.ndarray | None = No
     n = za.size - 3
     evaluated = [0]
     extra = None if through is None else np.asarray(through, dtype=float).reshape(-1, n + 3)
+    # The charts of whole patterns that were scored: the chart returned is one of them.
+    whole: dict[Pattern, Chart] = {}
 
     def score(joint: int, pattern: Pattern) -> float:
-        return joint_score(za[:joint + 3], zb[:joint + 3], pattern, joint,
-                           None if extra is None else extra[:, :joint + 3])
+        value, chart = _joint_score(za[:joint + 3], zb[:joint + 3], pattern, joint,
+                                    None if extra is None else extra[:, :joint + 3])
+        if joint == n and chart is not None:
+            whole[pattern] = chart
+        return value
 
     def ranked(branch: str, flags: tuple[bool, ...]) -> list[tuple[bool, ...]]:
         # The kinds of the next joint that contain both configurations, best first
@@ -74,7 +79,8 @@ def select_chart(za: np.ndarray, zb: np.ndarray, through: np.ndarray | None = No
     for _, branch in branches:
         flags = extend(branch, ())
         if flags is not None:
-            return Chart(za, Pattern(branch, flags))
+            pattern = Pattern(branch, flags)
+            return whole[pattern] if pattern in whole else Chart(za, pattern)
     return None
 
 
@@ -86,16 +92,22 @@ def joint_score(za: np.ndarray, zb: np.ndarray, pattern: Pattern, joint: int,
     chart's sheet would fold the hitch (carry θ_j − θ_{j−1} through ±π). ``through``
     (m, joint + 3): more configurations whose margins count in the minimum.
     """
+    return _joint_score(za, zb, pattern, joint, through)[0]
+
+
+def _joint_score(za: np.ndarray, zb: np.ndarray, pattern: Pattern, joint: int,
+                 through: np.ndarray | None = None) -> tuple[float, Chart | None]:
+    """Return :func:`joint_score` and the chart it built (None where za is outside)."""
     try:
         chart = Chart(za, pattern)
     except ChartDomainError:
-        return 0.0
+        return 0.0, None
     points = np.stack([za, zb]) if through is None else np.vstack([za, zb, through])
     score = float(np.min(chart.margins(points)[:, joint]))
     if score <= 0.0 or joint == 0:
-        return max(score, 0.0)
+        return max(score, 0.0), chart
     representative = chart.psi(chart.phi(zb, check=False))
     start_hitch = float(za[joint + 2] - za[joint + 1])
     end = float(wrap(start_hitch)) + float(representative[joint + 2] - representative[joint + 1]
                                            - start_hitch)
-    return score if abs(end) < math.pi else 0.0
+    return (score if abs(end) < math.pi else 0.0), chart

@@ -16,12 +16,12 @@ from .chart import Chart
 from .distance import max_hitch
 from .failures import Failure, SearchFailure
 from .quadrature import KRTrajectory
-from .segment import Segment, unit_commands
+from .segment import Segment
 from .sensitivity import SAMPLES as GAIN_SAMPLES, closed_loop_gain
 from .settings import SETTINGS
 
 __all__ = ['charge', 'check_gain', 'check_margin', 'check_no_fold', 'end_floor',
-           'grid_quality', 'GAIN_SAMPLES']
+           'grid_quality', 'GAIN_SAMPLES', 'GRID_MARGIN_SHORTCUT']
 
 
 def charge(chart: Chart, samples: int) -> None:
@@ -39,12 +39,35 @@ def end_floor(chart: Chart, za: np.ndarray, zb: np.ndarray,
     return min(accept_margin, 0.5 * float(np.min(chart.margins(np.stack([za, zb])))))
 
 
+#: Smallest margin that :func:`grid_quality` takes, when given a floor, from the
+#: inverse chart's own feedback levels (:meth:`.chart.Chart.psi_feedback`, which
+#: evaluates the commands too) instead of :meth:`.chart.Chart.margins` at ψ(x) (a second
+#: compiled pass). The two differ by rounding, far less than this bound
+#: (docs/minimal_speed.md), so that above it and twice the floor both lie above the floor.
+GRID_MARGIN_SHORTCUT = 1e-3
+
+
 def grid_quality(chart: Chart, trajectory: KRTrajectory,
-                 samples: int = SETTINGS.grid_samples) -> tuple[bool, float]:
-    """Return (commands finite, smallest margin) of a candidate on a grid of ``samples``."""
+                 samples: int = SETTINGS.grid_samples, floor: float | None = None
+                 ) -> tuple[bool, float]:
+    """Return (commands finite, smallest margin) of a candidate on a grid of ``samples``.
+
+    The margin is :meth:`.chart.Chart.margins`' at ψ(x). With a ``floor`` the caller
+    only compares it with, a margin above :data:`GRID_MARGIN_SHORTCUT` and twice the
+    floor is instead the one the inverse chart evaluates with the commands: equal to
+    rounding, and on the same side of the floor.
+    """
     charge(chart, samples)
-    zeta, v1, v2 = unit_commands(chart, trajectory, np.linspace(0.0, 1.0, samples))
+    x, u1, u2 = trajectory.state_and_controls(np.linspace(0.0, 1.0, samples))
+    zeta, nu, eta, mu, margins = chart.psi_feedback(x, margins=floor is not None)
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        v2 = u2 / mu
+        v1 = (u1 - eta * v2) / nu
     finite = bool(np.all(np.isfinite(v1)) and np.all(np.isfinite(v2)))
+    if margins is not None and floor is not None:
+        margin = float(np.min(margins))
+        if margin >= max(GRID_MARGIN_SHORTCUT, 2.0 * floor):
+            return finite, margin
     return finite, float(np.min(chart.margins(zeta)))
 
 

@@ -69,7 +69,8 @@ def single_segment(ctx: SearchContext, chart: Chart, p: np.ndarray, q: np.ndarra
     for solution, method in zip(controls, methods):
         trajectory = kr_trajectory(flags, p, solution)
         try:
-            finite, margin = grid_quality(chart, trajectory, settings.grid_samples)
+            finite, margin = grid_quality(chart, trajectory, settings.grid_samples,
+                                          floor=settings.margin_floor)
         except (ConfigurationError, np.linalg.LinAlgError):
             continue  # the path overflows somewhere: not a usable candidate
         if finite and margin >= settings.margin_floor:

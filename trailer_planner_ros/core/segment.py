@@ -130,18 +130,21 @@ def adaptive_rule(integrand, tolerance: float = 1e-8, panels: int = 16, nodes: i
 
 def adaptive_rules(integrands, count: int, tolerance: float = 1e-8, panels: int = 16,
                    nodes: int = 6, max_rounds: int = 14, max_panels: int = 4096,
-                   split: int = 4, first_values: Sequence[np.ndarray | None] | None = None
-                   ) -> list[tuple[float, np.ndarray, np.ndarray]]:
+                   split: int = 4, first_values: Sequence[np.ndarray | None] | None = None,
+                   *, keep_rule: bool = True) -> list[tuple[float, np.ndarray, np.ndarray]]:
     """Run :func:`adaptive_rule` on ``count`` integrals in lockstep.
 
     ``integrands(indices, grids)`` maps the indices of the integrals still open and
     their point arrays to the list of their values; it is called once a round, so that
     one compiled pass serves every integral (a pass costs mostly its fixed overhead).
     ``first_values``: per integral, as in :func:`adaptive_rule`, or None. Each result
-    equals :func:`adaptive_rule`'s for that integral alone.
+    equals :func:`adaptive_rule`'s for that integral alone; with ``keep_rule=False`` its
+    nodes and weights are empty (a caller that needs the values only is spared
+    gathering and sorting them).
     """
     firsts = list(first_values) if first_values is not None else [None] * count
-    rules = [_adaptive_rounds(tolerance, panels, nodes, max_rounds, max_panels, split)
+    rules = [_adaptive_rounds(tolerance, panels, nodes, max_rounds, max_panels, split,
+                              keep_rule)
              for _ in range(count)]
     results: list = [None] * count
     wanted = {k: next(rule) for k, rule in enumerate(rules)}
@@ -162,11 +165,12 @@ def adaptive_rules(integrands, count: int, tolerance: float = 1e-8, panels: int 
 
 
 def _adaptive_rounds(tolerance: float, panels: int, nodes: int, max_rounds: int,
-                     max_panels: int, split: int
+                     max_panels: int, split: int, keep_rule: bool = True
                      ) -> Generator[np.ndarray, np.ndarray, tuple[float, np.ndarray, np.ndarray]]:
     """Run :func:`adaptive_rule`'s rounds as a generator: yield points, receive values.
 
-    The generator's return value is (value, s, w).
+    The generator's return value is (value, s, w); s and w are empty unless
+    ``keep_rule`` (the value is the same either way).
     """
     _, coarse_w = _legendre_rule(nodes)
     _, fine_w = _legendre_rule(2 * nodes)
@@ -174,6 +178,7 @@ def _adaptive_rounds(tolerance: float, panels: int, nodes: int, max_rounds: int,
     lefts, widths = edges[:-1], np.diff(edges)
     done_s: list[np.ndarray] = []
     done_w: list[np.ndarray] = []
+    done_panels = 0
     total_done = 0.0
     for round_index in range(max_rounds):
         half = 0.5 * widths[:, None]
@@ -192,18 +197,22 @@ def _adaptive_rounds(tolerance: float, panels: int, nodes: int, max_rounds: int,
             return float('inf'), xs_f, weights
         total = total_done + float(np.sum(est_f))
         bad = np.abs(est_f - est_c) > tolerance * max(abs(total), 1e-300) / max(1, len(est_f))
-        open_panels = sum(len(w) for w in done_w) // (2 * nodes) + len(est_f)
+        open_panels = done_panels + len(est_f)
         last = round_index == max_rounds - 1 or open_panels + (split - 1) * np.count_nonzero(
             bad) > max_panels
         keep = ~bad | last
-        done_s.append(xs_f.reshape(-1, 2 * nodes)[keep].reshape(-1))
-        done_w.append((half[keep] * fine_w[None, :]).reshape(-1))
+        done_panels += int(np.count_nonzero(keep))
+        if keep_rule:
+            done_s.append(xs_f.reshape(-1, 2 * nodes)[keep].reshape(-1))
+            done_w.append((half[keep] * fine_w[None, :]).reshape(-1))
         total_done += float(np.sum(est_f[keep]))
         if not np.any(~keep):
             break
         part = widths[~keep] / split
         lefts = np.concatenate([lefts[~keep] + k * part for k in range(split)])
         widths = np.tile(part, split)
+    if not keep_rule:
+        return total_done, np.zeros(0), np.zeros(0)
     s = np.concatenate(done_s)
     w = np.concatenate(done_w)
     order = np.argsort(s)
@@ -430,7 +439,7 @@ def unit_summaries(items: Sequence[tuple[Chart, KRTrajectory]], hitch_length: fl
         return out
 
     results = adaptive_rules(integrands, len(unknown), 1e-8, EFFORT_PANELS, EFFORT_NODES,
-                             first_values=[firsts[i] for i in unknown])
+                             first_values=[firsts[i] for i in unknown], keep_rule=False)
     while zoom['rounds'] < 3:  # the zooms the efforts' rounds did not carry
         zooms = zoom_grids()
         absorb(zooms, unit_commands_many(members, [np.concatenate(pair) for pair in zooms]))
