@@ -125,15 +125,20 @@ def _final_configuration(configurations: list, commands: list) -> np.ndarray:
     return np.array(configurations[-1].position)
 
 
+def _start_simulator(processes, ns: str, start: list):
+    """Start the simulator process in ``ns`` at ``start``, 10 times real time, lock-step."""
+    return processes.start(
+        'trailer_simulator', 'trailer_planner_ros.simulator_node', '-r', f'__ns:={ns}',
+        '-p', f'initial_configuration:={json.dumps(start)}',
+        '-p', 'real_time_factor:=10.0', '-p', 'lockstep_period:=0.01')
+
+
 def test_nodes_as_processes_plan_and_execute(harness, processes):
     ns = harness.namespace
     status: list = harness.record(DiagnosticArray, f'{ns}/status', 50)
     configurations = harness.record(JointState, f'{ns}/configuration', 1000)
     commands = harness.record(TwistStamped, f'{ns}/cmd_vel', 1000)
-    sim = processes.start(
-        'trailer_simulator', 'trailer_planner_ros.simulator_node', '-r', f'__ns:={ns}',
-        '-p', 'initial_configuration:=[0.0, 0.0, 0.0, 0.0, 0.0]',
-        '-p', 'real_time_factor:=10.0', '-p', 'lockstep_period:=0.01')
+    sim = _start_simulator(processes, ns, [0.0] * 5)
     planner = processes.start(
         'trailer_planner', 'trailer_planner_ros.planner_node', '-r', f'__ns:={ns}',
         '-p', 'use_sim_time:=true', '-p', f'goal:={json.dumps(GOAL)}',
@@ -172,10 +177,7 @@ def test_cancel_while_planning_as_processes_nothing_moves(harness, processes):
     ns = harness.namespace
     status: list = harness.record(DiagnosticArray, f'{ns}/status', 50)
     commands = harness.record(TwistStamped, f'{ns}/cmd_vel', 5000)
-    processes.start(
-        'trailer_simulator', 'trailer_planner_ros.simulator_node', '-r', f'__ns:={ns}',
-        '-p', 'initial_configuration:=[0.0, 0.0, 0.0, 0.0, 0.0]',
-        '-p', 'real_time_factor:=10.0', '-p', 'lockstep_period:=0.01')
+    _start_simulator(processes, ns, [0.0] * 5)
     planner = processes.start(
         'trailer_planner', 'trailer_planner_ros.planner_node', '-r', f'__ns:={ns}',
         '-p', 'use_sim_time:=true', '-p', f'goal:={json.dumps(GOAL)}',
@@ -225,10 +227,7 @@ def test_figure_1_reaches_its_goal_in_one_pass_as_processes(harness, processes):
     configurations = harness.record(JointState, f'{ns}/configuration', 1000)
     commands = harness.record(TwistStamped, f'{ns}/cmd_vel', 1000)
     start, goal = FIGURE_1
-    sim = processes.start(
-        'trailer_simulator', 'trailer_planner_ros.simulator_node', '-r', f'__ns:={ns}',
-        '-p', f'initial_configuration:={json.dumps(start)}',
-        '-p', 'real_time_factor:=10.0', '-p', 'lockstep_period:=0.01')
+    sim = _start_simulator(processes, ns, start)
     planner = processes.start(
         'trailer_planner', 'trailer_planner_ros.planner_node', '-r', f'__ns:={ns}',
         '-p', 'use_sim_time:=true', '-p', f'goal:={json.dumps(goal)}',

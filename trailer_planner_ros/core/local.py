@@ -35,6 +35,7 @@ import numpy as np
 from .chart import Chart
 from .chart_choice import select_chart
 from .checks import check_gain, check_margin
+from .distance import configuration_error
 from .errors import ConfigurationError, TrailerPlannerError, UnreachableError
 from .gentle import gentle_controls
 from .plan import Plan
@@ -100,8 +101,7 @@ class LocalPlan:
                                     piece.reason, piece.method, (0.0, 0.0), warp))
             t += duration
         end = segments[-1].configuration(np.array(t))
-        angles = (end[2:] - b[2:] + math.pi) % (2 * math.pi) - math.pi
-        error = float(max(np.max(np.abs(end[:2] - b[:2])), np.max(np.abs(angles))))
+        error = configuration_error(end, b)
         return Plan(a.size - 3, 'gentle', 1.0, a, b, tuple(segments), (), effort,
                     min(piece.margin for piece in self.pieces), error, 0.0, 0.0, 'local',
                     max(piece.gain for piece in self.pieces))

@@ -31,6 +31,7 @@ from typing import Callable
 
 import numpy as np
 
+from .distance import wrap
 from .errors import ConfigurationError
 from .model import raw_velocity
 from .pattern import validate_configuration
@@ -67,10 +68,6 @@ class ForwardPath:
     distance: float
     straightness: float
     fold_joint: int | None
-
-
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def car_position(zeta: np.ndarray) -> np.ndarray:
@@ -168,14 +165,14 @@ class LineTracking(SteeringLaw):
         """Return max(|lateral offset|, |θ_i − heading| for every body) (m and rad)."""
         z = np.asarray(zeta, dtype=float)
         offset, _ = self.offset_and_along(z)
-        angles = np.abs(_wrap(z[..., 2:] - self.heading))
+        angles = np.abs(wrap(z[..., 2:] - self.heading))
         return np.maximum(np.abs(offset), np.max(angles, axis=-1))
 
     def curvature(self, zeta: np.ndarray) -> np.ndarray:
         z = np.asarray(zeta, dtype=float)
         offset, _ = self.offset_and_along(z)
         aim = self.heading - np.arctan(offset / self.look_ahead)
-        return np.clip(-self.gain * _wrap(z[..., -1] - aim), -self.max_curvature,
+        return np.clip(-self.gain * wrap(z[..., -1] - aim), -self.max_curvature,
                        self.max_curvature)
 
 
@@ -269,7 +266,7 @@ def _drive_until(z0: np.ndarray, law: SteeringLaw, step: float, limit: float,
     """
     n = z0.size - 3
     start_hitch = np.diff(z0[2:])
-    offset = _wrap(start_hitch) - start_hitch  # continuous hitch angles, start in [−π, π)
+    offset = wrap(start_hitch) - start_hitch  # continuous hitch angles, start in [−π, π)
     points = [z0]
     fold_joint: int | None = None
     z = z0
@@ -286,7 +283,7 @@ def _drive_until(z0: np.ndarray, law: SteeringLaw, step: float, limit: float,
         z = solution.y[:, -1]
         travelled += step
         points.append(z)
-    last_hitch = _wrap(np.diff(z[2:])) if n else np.zeros(0)
+    last_hitch = wrap(np.diff(z[2:])) if n else np.zeros(0)
     straightness = float(np.max(np.abs(last_hitch))) if n else 0.0
     return ForwardPath(np.array(points), travelled, straightness, fold_joint)
 
@@ -330,7 +327,7 @@ def forward_way_points(zeta: np.ndarray, step: float = 0.5, straight: float = 0.
     # stopping once the train is straight: the hitch angles reduced to [−π, π) are all
     # small (the continuous ones are for the fold test).
     def straightened(z: np.ndarray, _travelled: float) -> bool:
-        return n == 0 or float(np.max(np.abs(_wrap(np.diff(z[2:]))))) <= straight
+        return n == 0 or float(np.max(np.abs(wrap(np.diff(z[2:]))))) <= straight
 
     return _drive_until(z0, _STRAIGHTENING if law is None else law, step, limit, straightened)
 
