@@ -14,8 +14,11 @@ worker; the next call starts a new one. Nothing here imports rclpy.
 A call in progress can be abandoned from another thread (:meth:`PlanningProcess.abort`):
 the worker gets SIGUSR1, whose handler raises :class:`PlanningAborted` inside the
 running call (the core caches with ``functools``, which store nothing for a call that
-raises, so the worker keeps its compiled chart formulas and stays usable). A worker that
-does not answer within :data:`ABORT_TIMEOUT` s of the signal is ended.
+raises, so the worker keeps its compiled chart formulas and stays usable). A signal
+that arrives while the worker is between calls (the request still on its way) is kept
+and abandons the next call as soon as it starts; where it was meant for a call that
+had already answered, the caller runs its own call again. A worker that does not answer
+within :data:`ABORT_TIMEOUT` s of the signal is ended.
 
 Test hook: the environment variable :data:`DELAY_VARIABLE` (seconds, read by the worker
 at start-up) makes the worker sleep that long before every call, so that tests of
@@ -230,18 +233,31 @@ class PlanningProcess:
 
 
 class _Calling:
-    """Whether the worker is inside a call (only then does SIGUSR1 abandon it)."""
+    """Whether the worker is inside a call, and whether an abort waits for the next one.
+
+    SIGUSR1 abandons the call in progress; between calls it is kept (``pending``) and
+    abandons the next call before it runs.
+    """
 
     active = False
+    pending = False
+
+
+def _abandoned() -> Exception:
+    """Return the abandonment error.
+
+    Of the importable module's class (this one runs as ``__main__``), so that the node
+    can unpickle it.
+    """
+    module = importlib.import_module('trailer_planner_ros.planning_process')
+    return module.PlanningAborted('the planning call was abandoned')
 
 
 def _on_abort(signum: int, frame: Any) -> None:
     if _Calling.active:
         _Calling.active = False
-        # The class of the importable module (this one runs as __main__), so that the
-        # node can unpickle it.
-        module = importlib.import_module('trailer_planner_ros.planning_process')
-        raise module.PlanningAborted('the planning call was abandoned')
+        raise _abandoned()
+    _Calling.pending = True
 
 
 def _serve() -> int:
@@ -262,6 +278,11 @@ def _serve() -> int:
         try:
             try:
                 _Calling.active = True
+                if _Calling.pending:
+                    # An abort that arrived before this call started ends it unrun.
+                    _Calling.pending = False
+                    _Calling.active = False
+                    raise _abandoned()
                 if delay > 0.0:
                     time.sleep(delay)
                 function = importlib.import_module(module)
