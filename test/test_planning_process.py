@@ -181,29 +181,24 @@ def wait_for(predicate, timeout: float) -> bool:
     return True
 
 
-def test_an_abort_that_arrives_before_the_call_starts_abandons_that_call():
+def test_an_abort_that_arrives_before_the_call_starts_abandons_that_call(worker):
     """SIGUSR1 between calls is kept: the next call ends unrun instead of running on."""
     import signal
-    import subprocess
-    import sys
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [HERE, os.path.dirname(HERE), os.environ.get('PYTHONPATH', '')]))
-    process = subprocess.Popen([sys.executable, '-m', 'trailer_planner_ros.planning_process'],
-                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
-    try:
-        def call(seconds: float):
-            end = time.monotonic() + 60.0
-            planning_process._write(process.stdin, ('planning_helpers', 'sleep_for',
-                                                    (seconds,), {'time_limit': 90.0}))
-            return planning_process._read(process.stdout.fileno(), lambda: end)
+    import planning_helpers
+    assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0  # now idle
+    process = worker._process
 
-        assert call(0.0) == ('ok', 0.0)  # started and idle, waiting for a request
-        process.send_signal(signal.SIGUSR1)
-        started = time.monotonic()
-        status, value = call(60.0)
-        assert status == 'error' and type(value).__name__ == 'PlanningAborted', value
-        assert time.monotonic() - started < 30.0  # it did not sleep its minute
-        assert call(0.0) == ('ok', 0.0)  # the abort was used up by that call
-    finally:
-        process.kill()
-        process.wait(timeout=10)
+    def call(seconds: float):
+        # The worker's own protocol, bypassing run(), which would run a call abandoned
+        # by a signal it did not send once more.
+        end = time.monotonic() + 60.0
+        planning_process._write(process.stdin, ('planning_helpers', 'sleep_for', (seconds,),
+                                                {'time_limit': 90.0}))
+        return planning_process._read(process.stdout.fileno(), lambda: end)
+
+    process.send_signal(signal.SIGUSR1)
+    started = time.monotonic()
+    status, value = call(60.0)
+    assert status == 'error' and type(value).__name__ == 'PlanningAborted', value
+    assert time.monotonic() - started < 30.0  # it did not sleep its minute
+    assert call(0.0) == ('ok', 0.0)  # the abort was used up by that call

@@ -281,7 +281,6 @@ def _serve() -> int:
                 if _Calling.pending:
                     # An abort that arrived before this call started ends it unrun.
                     _Calling.pending = False
-                    _Calling.active = False
                     raise _abandoned()
                 if delay > 0.0:
                     time.sleep(delay)
