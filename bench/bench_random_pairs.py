@@ -1,7 +1,8 @@
 """The 500 seeded random start/goal pairs, planned and executed in closed loop.
 
-Run: ``python bench/bench_random_pairs.py [--pairs 500] [--first 0] [--jobs 2] [--mode gentle]
-[--budget default] [--compare OTHER.json] [--out bench/results/random_pairs]``.
+Run: ``python bench/bench_random_pairs.py [--pairs 500] [--first 0] [--only I,J,...]
+[--jobs 2] [--mode gentle] [--budget default] [--set NAME=VALUE ...] [--compare OTHER.json]
+[--out bench/results/random_pairs]``.
 
 Pairs as in ``bench_planner.random_case``: n = 1..5 in turn, ξ in [−1, 1]², θ0 in
 [−1, 1], hitch angles in [−2, 2], every fourth pair with one joint exactly on the
@@ -25,13 +26,17 @@ ran out of time; ``--retry-trailers 5`` retries every n (slow: each failing pair
 the whole limit). ``--redo-misses`` plans and executes again the pairs of ``<out>.json``
 that missed the bound, in place. Writes ``<out>.json``: every pair under ``pairs`` (a
 retried pair keeps its first record and adds ``retry``), the run's ``header`` line and
-the table in its ``report``.
+the table in its ``report``. ``--only`` plans the listed pairs alone and ``--set`` changes
+one field of the budget preset (``--set middle_share=0.25``), for the evidence of a
+tuned share in docs/tuning.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 from concurrent.futures import ProcessPoolExecutor
+import dataclasses
 import json
 import os
 import platform
@@ -48,6 +53,7 @@ from bench_planner import random_case  # noqa: E402
 import report  # noqa: E402  (bench/report.py)
 from trailer_planner_ros.core import (TIME_LIMIT, TrailerPlannerError,  # noqa: E402
                                       error_name, execute, plan)
+from trailer_planner_ros.core.budget import SearchBudget, resolve_budget  # noqa: E402
 from trailer_planner_ros.core.planner import configuration_error  # noqa: E402
 
 MAX_TRAILERS = 5
@@ -77,7 +83,7 @@ def _error(final: np.ndarray, goal: list) -> float:
 
 
 def run_pair(case: tuple, mode: str, time_limit: float, max_charts: int | None = None,
-             budget: str = 'default') -> dict:
+             budget: str | SearchBudget = 'default') -> dict:
     """Plan and execute one pair; return its record."""
     warnings.filterwarnings('ignore')
     index, n, singular, start, goal = case
@@ -197,6 +203,10 @@ def main() -> int:
     parser.add_argument('--time-limit', type=float, default=TIME_LIMIT,
                         help='safety net per plan (s)')
     parser.add_argument('--budget', default='default', help='search budget preset')
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        help='change one field of the budget preset (repeatable)')
+    parser.add_argument('--only', default=None,
+                        help='comma-separated pair indices: plan these pairs alone')
     parser.add_argument('--compare', default=None,
                         help='another run\'s JSON: count the pairs whose plan differs')
     parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
@@ -239,9 +249,13 @@ def main() -> int:
     if not 0 <= args.first < args.pairs:
         parser.error(f'--first must be in 0 .. {args.pairs - 1}, got {args.first}')
     cases = pairs(args.pairs)[args.first:]
+    if args.only:
+        wanted = {int(k) for k in args.only.split(',')}
+        cases = [case for case in cases if case[0] in wanted]
+    budget = edited_budget(args.budget, args.set)
     started = time.monotonic()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(run_pair, case, args.mode, args.time_limit, None, args.budget)
+        futures = [pool.submit(run_pair, case, args.mode, args.time_limit, None, budget)
                    for case in cases]
         records = []
         for k, future in enumerate(futures):
@@ -266,6 +280,19 @@ def main() -> int:
     print(text)
     save(args.out + '.json', records, text, machine)
     return 0
+
+
+def edited_budget(name: str, settings: list[str]) -> str | SearchBudget:
+    """Return the preset ``name``, or a copy with each ``NAME=VALUE`` of ``settings``.
+
+    A value is a Python literal: a number or a comma-separated tuple of numbers
+    (``chain_share=0.5,0.5``).
+    """
+    if not settings:
+        return name
+    changes = {field: ast.literal_eval(text)
+               for field, _, text in (item.partition('=') for item in settings)}
+    return dataclasses.replace(resolve_budget(name), **changes)
 
 
 def compare_runs(records: list, other: list, name: str) -> str:

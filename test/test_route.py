@@ -458,6 +458,14 @@ _LONG_MIDDLE = ([-0.10320228222094086, -0.0491407160839501, 0.8180655314529968,
                  0.2807648013175441, -1.549456233212924, 0.02134009358197253],
                 [-0.11925662393651848, 0.011353635902818793, -0.6285093149613863,
                  1.2090935885282128, -0.21435705379260273, -1.5772489317324279])
+# Case 12 of compare.py's four-trailer cases: the gentle middle needs more than a quarter
+# of the default budget's steps.
+_FOUR_TRAILER_MIDDLE = ([0.252277481931215, -0.6921295078644156, -0.46670922816009,
+                         -0.35577197324558596, -1.7997982688925263, -0.2290019420976297,
+                         -0.04618918549249851],
+                        [-0.3006818088105161, 0.2589610566137506, 0.605993203353328,
+                         -0.30330412742160795, 1.6289297391011355, 1.061750509822778,
+                         0.41690556158513714])
 _GENTLE_MIDDLE_REASON = 'straightening route: a gentle span between the straightened trains'
 
 
@@ -472,8 +480,10 @@ def _tracked(result):
 
 
 @pytest.mark.timeout(300)
-def test_the_gentle_route_plans_its_middle_as_one_gentle_span():
-    start, goal = (np.array(v) for v in _LONG_MIDDLE)
+@pytest.mark.parametrize('case', [_LONG_MIDDLE, _FOUR_TRAILER_MIDDLE],
+                         ids=['three trailers', 'four trailers'])
+def test_the_gentle_route_plans_its_middle_as_one_gentle_span(case):
+    start, goal = (np.array(v) for v in case)
     result = plan(start, goal, mode='gentle', duration=1.0)
     match = re.search(r'minimal mode but the middle \(forward [0-9.]+ hitch lengths from the '
                       r'start, one gentle span of (\d+) segments? in the middle instead of '

@@ -114,7 +114,7 @@ class SearchBudget:
     gentle_seeds: tuple[int, ...] = (6, 6, 6, 4)
     steps: int = 200_000
     chain_share: tuple[float, ...] = (0.5, 0.5, 0.5, 0.5, 0.25, 0.1)
-    middle_share: float = 0.25
+    middle_share: float = 0.5
     local_share: float = 0.25
 
     def __post_init__(self) -> None:
