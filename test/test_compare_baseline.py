@@ -121,7 +121,8 @@ def test_table_builder_on_fake_rows() -> None:
     # The targets are printed next to the measured values with a verdict.
     prefix = '| median time ratio baseline/gentle'
     target = next(line for line in lines if line.startswith(prefix))
-    assert '≥ 20' in target and '| 100 |' in target and 'met' in target
+    assert f'≥ {compare.TARGETS["ratio_gentle"]:g}' in target and '| 100 |' in target \
+        and 'met' in target
     success = next(line for line in lines if line.startswith('| our success rate'))
     assert 'MISSED' in success
     effort = next(line for line in lines if line.startswith('| median effort'))
