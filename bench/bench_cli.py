@@ -8,6 +8,11 @@ import of the command line (``python -c 'import trailer_planner_ros.cli'``), (b)
 with the disk cache off (``TRAILER_PLANNER_CACHE=off``: every formula compiled).
 Reports the median, minimum and maximum wall time of ``--repeats`` runs each, run in
 turn so that a change of the machine's speed spreads over all of them.
+
+The timed processes run with Python's default bytecode cache (``PYTHONDONTWRITEBYTECODE``
+is removed from their environment): the warm-up run writes the package's compiled
+modules, as a user's first run or a non-editable ``pip install`` does, so the figures
+do not include compiling the package's sources again in every process.
 """
 
 from __future__ import annotations
@@ -51,8 +56,10 @@ def main() -> int:
     machine = report.machine()
     cache = tempfile.mkdtemp(prefix='trailer_planner_cache_')
     base = dict(os.environ, TRAILER_PLANNER_CACHE=cache)
+    base.pop('PYTHONDONTWRITEBYTECODE', None)
     timed = commands()
-    for argv, extra in timed.values():  # fills the disk cache, warms the OS's caches
+    # One run of each fills the disk cache and the bytecode cache and warms the OS's caches.
+    for argv, extra in timed.values():
         subprocess.run(argv, env=dict(base, **extra), capture_output=True, check=True)
     walls: dict = {name: [] for name in timed}
     for _ in range(args.repeats):
