@@ -6,8 +6,19 @@ import os
 import time
 
 
-def sleep_for(seconds: float, time_limit: float) -> float:
-    """Sleep ``seconds`` (ignoring ``time_limit``) and return them."""
+def _mark(started: str | None) -> None:
+    """Create the file ``started`` (when given): the call is now running in the worker."""
+    if started is not None:
+        with open(started, 'w'):
+            pass
+
+
+def sleep_for(seconds: float, time_limit: float, started: str | None = None) -> float:
+    """Sleep ``seconds`` (ignoring ``time_limit``) and return them.
+
+    With ``started``, first create that file, so that a test can wait until the call runs.
+    """
+    _mark(started)
     time.sleep(seconds)
     return seconds
 
@@ -28,8 +39,12 @@ def environment_value(name: str, time_limit: float) -> str | None:
     return os.environ.get(name)
 
 
-def swallow_for(seconds: float, time_limit: float) -> float:
-    """Sleep ``seconds`` in steps, swallowing every exception (an abort included)."""
+def swallow_for(seconds: float, time_limit: float, started: str | None = None) -> float:
+    """Sleep ``seconds`` in steps, swallowing every exception (an abort included).
+
+    With ``started``, first create that file, as :func:`sleep_for` does.
+    """
+    _mark(started)
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         try:

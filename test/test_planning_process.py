@@ -118,7 +118,7 @@ def _run_in_thread(worker, *args, **kwargs):
     return thread, outcome
 
 
-def test_an_abandoned_call_raises_and_the_worker_stays(worker, monkeypatch):
+def test_an_abandoned_call_raises_and_the_worker_stays(worker, monkeypatch, tmp_path):
     """abort() ends the running call in the same worker (its caches kept), not the next."""
     import planning_helpers
     # A loaded machine may take seconds to deliver the signal's answer: the worker is
@@ -127,8 +127,12 @@ def test_an_abandoned_call_raises_and_the_worker_stays(worker, monkeypatch):
     assert worker.abort() is False  # nothing to abandon
     assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
     pid = worker._process.pid
-    thread, outcome = _run_in_thread(worker, planning_helpers.sleep_for, 60.0, time_limit=90.0)
-    assert wait_for(lambda: worker._busy, 10)
+    started = tmp_path / 'started'
+    thread, outcome = _run_in_thread(worker, planning_helpers.sleep_for, 60.0, time_limit=90.0,
+                                     started=str(started))
+    # The abort is sent once the function runs in the worker: one sent earlier abandons
+    # the call before it starts, the case of the idle-abort test below.
+    assert wait_for(started.exists, 30)
     assert worker.abort() is True
     thread.join(30)
     assert not thread.is_alive()
@@ -138,14 +142,18 @@ def test_an_abandoned_call_raises_and_the_worker_stays(worker, monkeypatch):
     assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
 
 
-def test_a_worker_that_ignores_the_abort_is_ended_and_restarted(worker, monkeypatch):
+def test_a_worker_that_ignores_the_abort_is_ended_and_restarted(worker, monkeypatch,
+                                                                tmp_path):
     import planning_helpers
     monkeypatch.setattr(planning_process, 'ABORT_TIMEOUT', 0.5)
     assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
     pid = worker._process.pid
+    started = tmp_path / 'started'
     thread, outcome = _run_in_thread(worker, planning_helpers.swallow_for, 60.0,
-                                     time_limit=90.0)
-    assert wait_for(lambda: worker._busy, 10)
+                                     time_limit=90.0, started=str(started))
+    # Only a function that runs can ignore the signal: one sent before it starts
+    # abandons the call unrun, and the worker rightly stays.
+    assert wait_for(started.exists, 30)
     assert worker.abort() is True
     thread.join(30)
     assert isinstance(outcome[0][1], PlanningAborted), outcome
