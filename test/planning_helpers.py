@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import time
 
 
@@ -40,15 +41,16 @@ def environment_value(name: str, time_limit: float) -> str | None:
 
 
 def swallow_for(seconds: float, time_limit: float, started: str | None = None) -> float:
-    """Sleep ``seconds`` in steps, swallowing every exception (an abort included).
+    """Sleep ``seconds`` with the abort signal (SIGUSR1) ignored, as a stuck call would.
 
-    With ``started``, first create that file, as :func:`sleep_for` does.
+    An exception handler around the sleep would not do: the signal's handler runs
+    between any two bytecodes, the loop's own included. With ``started``, first create
+    that file, as :func:`sleep_for` does.
     """
-    _mark(started)
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        try:
-            time.sleep(0.05)
-        except Exception:
-            pass
+    previous = signal.signal(signal.SIGUSR1, signal.SIG_IGN)
+    try:
+        _mark(started)
+        time.sleep(seconds)
+    finally:
+        signal.signal(signal.SIGUSR1, previous)
     return seconds
