@@ -48,8 +48,17 @@ def cpu_model(default: str = 'unknown') -> str:
     return default
 
 
+def _has_avx512() -> bool:
+    """Return whether the CPU has AVX-512 (numpy then dispatches to its AVX-512 loops)."""
+    try:
+        with open('/proc/cpuinfo', encoding='utf-8') as stream:
+            return any(line.startswith('flags') and ' avx512f' in line for line in stream)
+    except OSError:
+        return False
+
+
 def machine(load: bool = True) -> str:
-    """Describe this machine in one line: architecture, CPU model, cores, Python, numpy.
+    """Describe this machine in one line: architecture, CPU, cores, Python, numpy, scipy.
 
     Parameters
     ----------
@@ -59,9 +68,13 @@ def machine(load: bool = True) -> str:
     """
     parts = [platform.machine(), cpu_model('unknown CPU'), f'{os.cpu_count()} cores',
              f'Python {platform.python_version()}']
-    numpy = sys.modules.get('numpy')
-    if numpy is not None:
-        parts.append(f'numpy {numpy.__version__}')
+    # The libraries and the SIMD level decide the rounding, and so the plans' last bits
+    # (docs/algorithm.md §6): they are named with the machine.
+    for name in ('numpy', 'scipy'):
+        module = sys.modules.get(name)
+        if module is not None:
+            parts.append(f'{name} {module.__version__}')
+    parts.append('AVX-512' if _has_avx512() else 'no AVX-512')
     if load:
         try:
             parts.append(f'load average {os.getloadavg()[0]:.1f} at the start')

@@ -158,8 +158,8 @@ PLANNER_PARAMETERS: tuple = (
               'PlanningTimeout; it never changes the plan, which the search budget '
               'fixes', 's', 0.1, 600.0),
     ParamSpec('planning_budget', 'string', 'default',
-              'search budget in counted work (the same plan for the same request on any '
-              'machine): default (as the Python API and trailer-plan), quick or thorough',
+              'search budget in counted work (the same plan for the same request under any '
+              'load): default (as the Python API and trailer-plan), quick or thorough',
               choices=tuple(sorted(BUDGETS))),
     ParamSpec('planning_process', 'bool', True,
               'plan in a separate worker process, so that planning does not delay cmd_vel '

@@ -1,8 +1,9 @@
 """The planner's only wall clock: a safety net that aborts a search, never steers it.
 
 Every search of the core is bounded by counted work (:mod:`.budget`): iterations,
-seeds, via points, spans. So the same request gives the same plan on any machine,
-under any load. The wall clock serves two purposes only, both here:
+seeds, via points, spans. So the same request gives the same plan under any load,
+warm or cold, wherever numpy and OpenBLAS compute alike (docs/algorithm.md §6). The
+wall clock serves two purposes only, both here:
 
 * the **safety net**: :func:`safety_net` opens a time limit for the calling thread and
   :func:`check` raises :class:`.errors.PlanningTimeout`, naming the stage, once it has

@@ -53,8 +53,8 @@ Method
    preferring plans that do not fold a hitch.
 
 Every loop is bounded by an iteration count (``max_iterations`` bounds the total) and
-the number of seeds, never by the time left: the same segment gets the same plan on
-any machine. The caller's safety net (:func:`.clock.check`) aborts a search that
+the number of seeds, never by the time left: the same segment gets the same plan
+under any load. The caller's safety net (:func:`.clock.check`) aborts a search that
 overruns it with :class:`.errors.PlanningTimeout`.
 """
 

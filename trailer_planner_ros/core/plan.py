@@ -91,7 +91,7 @@ class Plan:
         until the goal. NaN when not computed.
     search_steps : int
         Steps (end-point evaluations with their Jacobian, :mod:`.budget`) the search
-        spent: the same on every machine for the same request and budget.
+        spent: the same under any load for the same request and budget.
     """
 
     trailers: int
@@ -244,7 +244,8 @@ class Plan:
         Every segment's chart (pattern and base point), KR start point and controls,
         timing, time warp, reason and method, and the plan's effort, reason, gain and
         margin; not the planning time. Two calls with the same request and budget give
-        the same digest on any machine (:mod:`.budget`).
+        the same digest under any load, in any process, where numpy and OpenBLAS
+        compute alike (:mod:`.budget`; docs/algorithm.md §6).
         """
         digest = hashlib.sha256()
 
