@@ -36,25 +36,27 @@ REPORT_KEYS = {'title': str, 'command': str, 'description': str, 'machine': str,
                'date': str, 'tables': list, 'notes': list}
 
 
-def cpu_model(default: str = 'unknown') -> str:
-    """Return the CPU model named in /proc/cpuinfo, or ``default`` where it names none."""
+def _cpuinfo(key: str) -> str | None:
+    """Return the value of the first line of /proc/cpuinfo named ``key``, or None."""
     try:
         with open('/proc/cpuinfo', encoding='utf-8') as handle:
             for line in handle:
-                if line.lower().startswith('model name'):
-                    return line.split(':', 1)[1].strip()
+                name, _, value = line.partition(':')
+                if name.strip().lower() == key:
+                    return value.strip()
     except OSError:
         pass
-    return default
+    return None
+
+
+def cpu_model(default: str = 'unknown') -> str:
+    """Return the CPU model named in /proc/cpuinfo, or ``default`` where it names none."""
+    return _cpuinfo('model name') or default
 
 
 def _has_avx512() -> bool:
     """Return whether the CPU has AVX-512 (numpy then dispatches to its AVX-512 loops)."""
-    try:
-        with open('/proc/cpuinfo', encoding='utf-8') as stream:
-            return any(line.startswith('flags') and ' avx512f' in line for line in stream)
-    except OSError:
-        return False
+    return 'avx512f' in (_cpuinfo('flags') or '').split()
 
 
 def machine(load: bool = True) -> str:

@@ -40,7 +40,7 @@ def environment_value(name: str, time_limit: float) -> str | None:
     return os.environ.get(name)
 
 
-def swallow_for(seconds: float, time_limit: float, started: str | None = None) -> float:
+def ignore_abort_for(seconds: float, time_limit: float, started: str | None = None) -> float:
     """Sleep ``seconds`` with the abort signal (SIGUSR1) ignored, as a stuck call would.
 
     An exception handler around the sleep would not do: the signal's handler runs

@@ -149,7 +149,7 @@ def test_a_worker_that_ignores_the_abort_is_ended_and_restarted(worker, monkeypa
     assert worker.run(planning_helpers.sleep_for, 0.0, time_limit=5.0) == 0.0
     pid = worker._process.pid
     started = tmp_path / 'started'
-    thread, outcome = _run_in_thread(worker, planning_helpers.swallow_for, 60.0,
+    thread, outcome = _run_in_thread(worker, planning_helpers.ignore_abort_for, 60.0,
                                      time_limit=90.0, started=str(started))
     # Only a function that runs can ignore the signal: one sent before it starts
     # abandons the call unrun, and the worker rightly stays.
