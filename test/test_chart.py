@@ -11,7 +11,8 @@ import pytest
 from trailer_planner_ros.core import (Chart, ChartDomainError, ConfigurationError, Pattern,
                                       PatternError, chart_functions, universal_configuration,
                                       vector_fields)
-from trailer_planner_ros.core.expr import Derivation, Graph, compile_graph
+from trailer_planner_ros.core.expr import (Derivation, Graph, compile_graph, compile_source,
+                                           emit_assignments, reachable, release_dead)
 
 CASES = [(branch, flags) for n in range(0, 6)
          for flags in itertools.product([False, True], repeat=n)
@@ -341,3 +342,42 @@ def test_bad_inputs_raise_documented_errors():
 def test_chart_functions_are_cached():
     pattern = Pattern('tan', (False, True, False))
     assert chart_functions(pattern) is chart_functions(Pattern.parse('tan,R,S,R'))
+
+
+def _live_peak(lines):
+    """Most intermediates v<id> bound at once in straight-line code with dels."""
+    live, peak = set(), 0
+    for line in lines:
+        text = line.strip()
+        if text.startswith('del '):
+            live -= set(text[4:].split(', '))
+        elif re.match(r'v[0-9]+ = ', text):
+            live.add(text.split(' = ')[0])
+        peak = max(peak, len(live))
+    return peak
+
+
+@pytest.mark.parametrize('n', [1, 3, 5])
+def test_released_intermediates_give_the_same_values_and_a_small_working_set(n):
+    # φ and the feedback of an all-singular chart, emitted with and without the dels.
+    from trailer_planner_ros.core.chart import _atom_names, _chart_graph
+    graph, outputs, _ = _chart_graph(Pattern('tan', (True,) * n))
+    names = {graph.atom(a): a for a in _atom_names(n)}
+    body = emit_assignments(graph, reachable(graph, outputs), names)
+    body.append(f'    return ({", ".join(names[o] for o in outputs)},)')
+    header = f'def f({", ".join(_atom_names(n))}):\n'
+    plain = compile_source(header + '\n'.join(body) + '\n', 'f')
+    released_lines = release_dead(body)
+    released = compile_source(header + '\n'.join(released_lines) + '\n', 'f')
+    rng = np.random.default_rng(n)
+    angles = rng.uniform(-1.2, 1.2, size=(n + 1, 64))
+    atoms = [np.sin(angles[0]), np.cos(angles[0])] + [np.sin(a) for a in angles[1:]] \
+        + [np.cos(a) for a in angles[1:]]
+    for want, got in zip(plain(*atoms), released(*atoms)):
+        assert np.array_equal(np.asarray(want), np.asarray(got))
+    # Every intermediate is released once, after its last use; far fewer stay bound
+    # (the outputs stay to the end, so the share falls with n).
+    deleted = [name for line in released_lines if line.strip().startswith('del ')
+               for name in line.strip()[4:].split(', ')]
+    assert len(deleted) == len(set(deleted))
+    assert _live_peak(released_lines) < _live_peak(body) / (4 if n >= 3 else 2)

@@ -54,7 +54,7 @@ from numpy.typing import ArrayLike
 
 from . import chart_cache, clock
 from .errors import ChartDomainError, ConfigurationError, PatternError
-from .expr import Derivation, Graph, emit_assignments, graph_source, reachable
+from .expr import Derivation, Graph, emit_assignments, graph_source, reachable, release_dead
 from .kumpera_ruiz import kr_fields, normalize_singular
 from .pattern import (MAX_MAGNITUDE, MAX_TRAILERS, Pattern, all_finite, float_array,
                       validate_configuration)
@@ -385,7 +385,7 @@ def _psi_source(graph: Graph, pattern: Pattern, levels: list[tuple[int, int, int
         lines.append(f'    return (x[0], x[1], {thetas}{extra})')
     else:
         lines.append(f'    return (x[1], x[0], {thetas}{extra})')
-    return '\n'.join(lines) + '\n'
+    return '\n'.join(release_dead(lines)) + '\n'
 
 
 def _float_atoms(theta: Sequence[float]) -> list[float]:

@@ -24,10 +24,11 @@ with n (docs/benchmarks.md, bench_chart, gives the sizes and times per n).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import re
 from typing import Callable, Iterable, Sequence
 
 __all__ = ['Graph', 'Derivation', 'compile_graph', 'compile_source', 'emit_assignments',
-           'graph_source', 'reachable', 'CompiledFunction']
+           'graph_source', 'reachable', 'release_dead', 'CompiledFunction']
 
 # Node kinds.
 _CONST, _ATOM, _ADD, _MUL, _DIV, _NEG = range(6)
@@ -289,6 +290,41 @@ def emit_assignments(graph: Graph, nodes: Iterable[int], names: dict[int, str],
     return lines
 
 
+#: A generated intermediate's name, and an assignment line ``<indent>v<id> = <expr>``.
+_VARIABLE = re.compile(r'\bv[0-9]+\b')
+_ASSIGNMENT = re.compile(r'^(\s+)(v[0-9]+) = (.*)$')
+
+
+def release_dead(lines: Sequence[str]) -> list[str]:
+    """Insert ``del`` statements that drop each intermediate ``v<id>`` after its last use.
+
+    ``lines`` is the body of a straight-line function (no branches or loops), e.g. from
+    :func:`emit_assignments` with a final ``return``. Python keeps every local alive
+    until the function returns, so without this a pass over K points holds one array of
+    K values per intermediate at once (thousands for five trailers): the working set
+    leaves the CPU caches. Dropping the dead ones lets numpy reuse their memory. The
+    arithmetic, and so every result, is unchanged.
+    """
+    last: dict[str, int] = {}
+    for index, line in enumerate(lines):
+        match = _ASSIGNMENT.match(line)
+        for name in _VARIABLE.findall(match.group(3) if match else line):
+            last[name] = index
+    out = []
+    for index, line in enumerate(lines):
+        out.append(line)
+        match = _ASSIGNMENT.match(line)
+        if match is None:
+            continue
+        dead = sorted({name for name in _VARIABLE.findall(match.group(3))
+                       if last[name] == index})
+        if match.group(2) not in last:
+            dead.append(match.group(2))
+        if dead:
+            out.append(f'{match.group(1)}del {", ".join(dead)}')
+    return out
+
+
 def compile_source(source: str, name: str, namespace: dict | None = None) -> Callable:
     """Compile generated source and return the function called ``name``."""
     scope: dict = dict(namespace or {})
@@ -306,10 +342,11 @@ def graph_source(graph: Graph, inputs: Sequence[str], outputs: Sequence[int],
     """
     names = {graph.atom(n): n for n in inputs}
     lines = emit_assignments(graph, reachable(graph, outputs), names)
+    size = len(lines)
     ret = ', '.join(names[o] for o in outputs)
-    source = f'def {name}({", ".join(inputs)}):\n' + '\n'.join(lines)
-    source += f'\n    return ({ret}{"," if len(outputs) == 1 else ""})\n'
-    return source, len(lines)
+    lines.append(f'    return ({ret}{"," if len(outputs) == 1 else ""})')
+    source = f'def {name}({", ".join(inputs)}):\n' + '\n'.join(release_dead(lines)) + '\n'
+    return source, size
 
 
 def compile_graph(graph: Graph, inputs: Sequence[str], outputs: Sequence[int],
