@@ -1,17 +1,22 @@
 """Benchmark of local moves next to the singular locus (core.local) against CasADi.
 
-Run: ``python bench/bench_local.py [--cases K] [--trailers 1,2,3,4,5] [--no-casadi]``.
+Run: ``python bench/bench_local.py [--cases K] [--trailers 1,2,3,4,5] [--no-casadi]
+[--local-share S]``.
 
 Seeded local cases, ``--cases`` per n: the start exactly on a singular pattern (one
 hitch at ±π/2, two in every fourth case from n = 2 on; the other hitches in [−0.6, 0.6],
 θ0 in [−0.5, 0.5], ξ = 0), the goal 0.1–0.3 away in every coordinate (random signs),
 drawn again until one chart holds both (``select_chart``); unit hitch, T = 1 s. Each
-case is planned by :func:`trailer_planner_ros.core.local.plan_local` (the frames and
-gentle budget of its defaults) after a warm-up (``compile_charts(n)`` and one call on
-the n's first case); its plan
-(in the chosen frame) is timed with the least-effort warp at T = 1 s and re-simulated in
-closed loop by :func:`trailer_planner_ros.core.execute`. Measured per case: planned or
-not, segments, effort ∫(v1² + v2²) dt, closed-loop end error (max-norm, m and rad),
+case is planned as a user plans it, by :func:`trailer_planner_ros.core.plan` with its
+defaults (``duration=1``, the default search budget, whose ``local_share`` of the steps
+the local planner :func:`trailer_planner_ros.core.local.plan_local` may use; ``--local-share``
+changes that share alone), after a warm-up (``compile_charts(n)`` and one call on the
+n's first case). A case counts as planned locally when the plan is the local planner's
+(one segment in a turned frame) and at most 3 segments long; where the local planner
+finds nothing, the planner's other strategies answer (the straightening route), which
+is recorded and not counted. Every plan is re-simulated in closed loop by
+:func:`trailer_planner_ros.core.execute`. Measured per case: the strategy, segments,
+effort ∫(v1² + v2²) dt at T = 1 s, closed-loop end error (max-norm, m and rad),
 planning time (wall and CPU). The baseline, in the same run, is CasADi + IPOPT
 multiple shooting (bench/casadi_baseline.py: 50 intervals, RK4 × 4, straight-line warm
 start) on the same cases, counted where it converges and its controls reach the goal
@@ -23,6 +28,7 @@ cases both plan. Results are printed and written with their report to
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
@@ -33,9 +39,9 @@ import single_thread  # noqa: E402,F401  (before numpy: one BLAS thread per proc
 
 import numpy as np  # noqa: E402
 
-from trailer_planner_ros.core import execute  # noqa: E402
+from trailer_planner_ros.core import TrailerPlannerError, execute, plan  # noqa: E402
+from trailer_planner_ros.core.budget import DEFAULT_BUDGET, SearchBudget  # noqa: E402
 from trailer_planner_ros.core.chart import compile_charts  # noqa: E402
-from trailer_planner_ros.core.local import plan_local  # noqa: E402
 from trailer_planner_ros.core.planner import configuration_error, select_chart  # noqa: E402
 
 import report  # noqa: E402  (bench/report.py)
@@ -72,22 +78,26 @@ def local_case(n: int, index: int) -> tuple[np.ndarray, np.ndarray]:
             return start, goal
 
 
-def _run_local(start: np.ndarray, goal: np.ndarray) -> dict:
-    """Plan one case; return its record (wall and CPU time of plan_local)."""
+def _run_local(start: np.ndarray, goal: np.ndarray, budget: SearchBudget) -> dict:
+    """Plan one case with ``plan``; return its record (wall and CPU time of the call)."""
     wall, cpu = time.perf_counter(), time.process_time()
-    result = plan_local(start, goal)
+    try:
+        planned = plan(start, goal, duration=1.0, budget=budget)
+    except TrailerPlannerError as exc:
+        planned, error = None, f'{type(exc).__name__}: {exc}'
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    record = {'wall': wall, 'cpu': cpu, 'planned': result is not None}
-    if result is None:
+    record: dict = {'wall': wall, 'cpu': cpu, 'planned': False}
+    if planned is None:
+        record['strategy'] = error[:200]
         return record
-    planned = result.as_plan(start, goal)
+    reason = planned.segments[0].reason
+    local = reason.startswith('local move')
     final = execute(planned).final
-    record.update(segments=len(planned.segments), effort=planned.effort,
-                  end_error=planned.predicted_final_error,
+    record.update(planned=local and len(planned.segments) <= 3,
+                  strategy=reason[:160], segments=len(planned.segments),
+                  effort=planned.effort, end_error=planned.predicted_final_error,
                   closed_loop=configuration_error(final, planned.goal),
-                  rotation=result.rotation, margin=planned.min_chart_margin,
-                  gain=planned.closed_loop_gain,
-                  tried=[[angle, text[:120]] for angle, text in result.tried])
+                  margin=planned.min_chart_margin, gain=planned.closed_loop_gain)
     return record
 
 
@@ -118,10 +128,13 @@ def main() -> None:
     parser.add_argument('--cases', type=int, default=20)
     parser.add_argument('--trailers', default='1,2,3,4,5')
     parser.add_argument('--no-casadi', action='store_true')
+    parser.add_argument('--local-share', type=float, default=DEFAULT_BUDGET.local_share,
+                        help='the budget share of the local planner (default: the planner\'s)')
     parser.add_argument('--out', default=str(report.RESULTS / 'bench_local.json'))
     args = parser.parse_args()
     machine = report.machine()
     trailers = [int(item) for item in args.trailers.split(',')]
+    budget = dataclasses.replace(DEFAULT_BUDGET, local_share=args.local_share)
     casadi_note = ''
     make_baseline = None
     if not args.no_casadi:
@@ -135,23 +148,25 @@ def main() -> None:
     for n in trailers:
         cases = [local_case(n, k) for k in range(args.cases)]
         compile_charts(n)  # warm-up: every chart pattern's formulas, once per process
-        _run_local(*cases[0])
+        _run_local(*cases[0], budget)
         baseline = make_baseline(n) if make_baseline else None
         records = []
         for k, (start, goal) in enumerate(cases):
             record = {'start': start.tolist(), 'goal': goal.tolist(),
                       'two_singular': bool(n >= 2 and k % 4 == 3),
-                      'local': _run_local(start, goal)}
+                      'local': _run_local(start, goal, budget)}
             if baseline is not None:
                 record['casadi'] = _run_casadi(baseline, start, goal)
             records.append(record)
             local = record['local']
-            print(n, k, 'local', _fmt(local.get('effort', math.nan), 4),
+            print(n, k, 'plan', local.get('segments', 0), _fmt(local.get('effort', math.nan), 4),
                   f'{local["wall"]:.2f} s', _fmt(local.get('closed_loop', math.nan), 2),
                   'casadi', _fmt(record.get('casadi', {}).get('effort', math.nan), 4),
                   record.get('casadi', {}).get('reached'), flush=True)
         data['cases'][str(n)] = records
         planned = [r['local'] for r in records if r['local']['planned']]
+        routed = [r['local'] for r in records
+                  if not r['local']['planned'] and 'segments' in r['local']]
         ratios = [r['local']['effort'] / r['casadi']['effort'] for r in records
                   if r['local']['planned'] and r.get('casadi', {}).get('reached')]
         reached = [r['casadi'] for r in records if r.get('casadi', {}).get('reached')]
@@ -159,6 +174,7 @@ def main() -> None:
         cpus = [r['local']['cpu'] for r in records]
         rows.append([
             str(n), f'{len(planned)}/{len(records)}',
+            f'{len(routed)} ({_fmt(_median([r["segments"] for r in routed]), 3)})',
             _fmt(max((p['closed_loop'] for p in planned), default=math.nan), 2),
             str(max((p['segments'] for p in planned), default=0)),
             _fmt(_median([p['effort'] for p in planned]), 4),
@@ -169,18 +185,21 @@ def main() -> None:
             f'{_median(cpus):.2f}',
             _fmt(_median([c['time'] for c in reached]), 3)])
         print(' | '.join(rows[-1]), flush=True)
-    columns = ['n', 'planned', 'closed loop (max)', 'segments (max)', 'effort (median)',
-               'CasADi reached', 'CasADi effort (median)', 'ratio local/CasADi (median)',
-               'ratio (max)', 'wall s (median, p95)', 'CPU s (median)', 'CasADi s (median)']
+    columns = ['n', 'planned locally', 'other plans (median segments)', 'closed loop (max)',
+               'segments (max)', 'effort (median)', 'CasADi reached', 'CasADi effort (median)',
+               'ratio local/CasADi (median)', 'ratio (max)', 'wall s (median, p95)',
+               'CPU s (median)', 'CasADi s (median)']
     tables = [report.table(f'{args.cases} local cases per n (T = 1 s, unit hitch)', columns,
                            rows)]
     print(report.markdown(tables))
     notes = ['Targets (issue): 100 % planned, closed loop ≤ 1e-8, ≤ 3 segments, median '
              'effort ≤ 2 × the baseline, warm time ≤ 0.5 s for n ≤ 3 and ≤ 2 s for n = 4, 5.',
-             'Times are wall and CPU seconds of plan_local per case, warm (chart formulas '
+             'Times are wall and CPU seconds of plan() per case (the other strategies '
+             'included where the local planner finds nothing), warm (chart formulas '
              'compiled first), on a machine shared with other work (see the load average).',
-             'The local plans are in their own frame (rotated by the chosen α); the closed '
-             'loop is re-simulated there (the system is equivariant under rotations).']
+             f'Budget: the default, local_share = {args.local_share:g} of its '
+             f'{budget.steps} steps. Closed loop, segments, effort and ratios are of the '
+             'cases planned locally; the records of the other plans are in the results.']
     if casadi_note:
         notes.append(casadi_note)
     report.write_result(args.out, data, report.make_report(

@@ -115,7 +115,7 @@ class SearchBudget:
     steps: int = 200_000
     chain_share: tuple[float, ...] = (0.5, 0.5, 0.5, 0.5, 0.25, 0.1)
     middle_share: float = 0.5
-    local_share: float = 0.25
+    local_share: float = 0.5
 
     def __post_init__(self) -> None:
         """Check that every count is a positive integer (tuples: non-empty)."""
