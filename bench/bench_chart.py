@@ -5,7 +5,12 @@ Construction is timed on a fresh cache for each (n, pattern) — the first use, 
 what a planner pays once per pattern — for the main evaluation function (φ, ν, η, μ,
 ψ) and separately for the lazily built exact derivatives (Jacobian Dφ and
 ∂(ν, η, μ)/∂ζ, used by the tests and the gentle mode). Evaluation: φ + feedback at one
-point and at 10⁴ points, ψ likewise (medians).
+point and at 10⁴ points, ψ likewise (medians). Working set: φ + feedback of the
+pattern R, S, R, … for n = 2..5 at the sizes of the gentle optimiser's passes (176 real
+points, and 4 × 176 complex points for its complex-step derivatives) and at 10⁴ points,
+as compiled (each intermediate released after its last use, ``expr.release_dead``) and
+with the same assignments keeping every intermediate to the end; the two are timed in
+turn and their ratio is the median of seven pairs.
 """
 
 from __future__ import annotations
@@ -23,7 +28,9 @@ os.environ['TRAILER_PLANNER_CACHE'] = 'off'
 import numpy as np  # noqa: E402
 
 from trailer_planner_ros.core import Chart, Pattern  # noqa: E402
-from trailer_planner_ros.core.chart import chart_functions  # noqa: E402
+from trailer_planner_ros.core.chart import _atom_names, _chart_graph, chart_functions  # noqa: E402
+from trailer_planner_ros.core.expr import (compile_source, emit_assignments,  # noqa: E402
+                                           reachable, release_dead)
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import report  # noqa: E402  (bench/report.py)
@@ -43,6 +50,31 @@ def base_point(pattern: Pattern) -> np.ndarray:
 def median_time(function, number: int, repeat: int = 7) -> float:
     """Return the median over ``repeat`` runs of the mean time of ``number`` calls, in s."""
     return float(np.median(timeit.repeat(function, number=number, repeat=repeat)) / number)
+
+
+def working_set_row(n: int) -> list:
+    """Time φ + feedback with intermediates released and kept; one table row for n."""
+    pattern = alternating(n)
+    graph, outputs, _ = _chart_graph(pattern)
+    names = {graph.atom(a): a for a in _atom_names(n)}
+    body = emit_assignments(graph, reachable(graph, outputs), names)
+    body.append(f'    return ({", ".join(names[o] for o in outputs)},)')
+    header = f'def core({", ".join(_atom_names(n))}):\n'
+    kept = compile_source(header + '\n'.join(body) + '\n', 'core')
+    released = compile_source(header + '\n'.join(release_dead(body)) + '\n', 'core')
+    rng = np.random.default_rng(n)
+    row: list = [n, pattern, len(body) - 1]
+    for count, kind in ((176, float), (4 * 176, complex), (10_000, float)):
+        angles = rng.uniform(-1.2, 1.2, size=(n + 1, count)).astype(kind)
+        atoms = [np.sin(angles[0]), np.cos(angles[0])] + [np.sin(a) for a in angles[1:]] \
+            + [np.cos(a) for a in angles[1:]]
+        number = max(1, 2000 // count)
+        pairs = [(timeit.timeit(lambda: released(*atoms), number=number),
+                  timeit.timeit(lambda: kept(*atoms), number=number)) for _ in range(7)]
+        time_released = float(np.median([a for a, _ in pairs])) / number
+        ratio = float(np.median([a / b for a, b in pairs]))
+        row.append(f'{time_released * 1e3:.3f} ms ({ratio:.2f})')
+    return row
 
 
 def main() -> None:
@@ -86,6 +118,7 @@ def main() -> None:
         psi_many = median_time(lambda: chart.psi(xs), 5)
         evaluation.append([n, pattern, f'{one * 1e6:.1f} µs', f'{many * 1e3:.2f} ms',
                            f'{psi_one * 1e6:.1f} µs', f'{psi_many * 1e3:.2f} ms'])
+    working_set = [working_set_row(n) for n in (2, 3, 4, 5)]
     tables = [
         report.table('Construction on first use of a pattern (φ, ψ, feedback) and of its '
                      'exact derivatives',
@@ -94,7 +127,11 @@ def main() -> None:
         report.table('Evaluation, medians (targets: one point for n = 2 ≤ 50 µs, 10⁴ points '
                      '≤ 10 ms)',
                      ['n', 'pattern', 'φ+feedback, 1 point', 'φ+feedback, 10⁴ points',
-                      'ψ, 1 point', 'ψ, 10⁴ points'], evaluation)]
+                      'ψ, 1 point', 'ψ, 10⁴ points'], evaluation),
+        report.table('Working set: φ + feedback as compiled, and (in brackets) its time as a '
+                     'ratio to the same assignments keeping every intermediate',
+                     ['n', 'pattern', 'assignments', '176 points', '4 × 176 complex points',
+                      '10⁴ points'], working_set)]
     print(report.markdown(tables))
     report.write_result(args.out, {}, report.make_report(
         'Kumpera–Ruiz chart: construction and evaluation times',
