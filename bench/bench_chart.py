@@ -9,8 +9,8 @@ point and at 10⁴ points, ψ likewise (medians). Working set: φ + feedback of 
 pattern R, S, R, … for n = 2..5 at the sizes of the gentle optimiser's passes (176 real
 points, and 4 × 176 complex points for its complex-step derivatives) and at 10⁴ points,
 as compiled (each intermediate released after its last use, ``expr.release_dead``) and
-with the same assignments keeping every intermediate to the end; the two are timed in
-turn and their ratio is the median of seven pairs.
+with the same assignments keeping every intermediate to the end (``release=False``);
+the two are timed in turn and their ratio is the median of seven pairs.
 """
 
 from __future__ import annotations
@@ -29,8 +29,7 @@ import numpy as np  # noqa: E402
 
 from trailer_planner_ros.core import Chart, Pattern  # noqa: E402
 from trailer_planner_ros.core.chart import _atom_names, _chart_graph, chart_functions  # noqa: E402
-from trailer_planner_ros.core.expr import (compile_source, emit_assignments,  # noqa: E402
-                                           reachable, release_dead)
+from trailer_planner_ros.core.expr import compile_source, graph_source  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import report  # noqa: E402  (bench/report.py)
@@ -56,14 +55,12 @@ def working_set_row(n: int) -> list:
     """Time φ + feedback with intermediates released and kept; one table row for n."""
     pattern = alternating(n)
     graph, outputs, _ = _chart_graph(pattern)
-    names = {graph.atom(a): a for a in _atom_names(n)}
-    body = emit_assignments(graph, reachable(graph, outputs), names)
-    body.append(f'    return ({", ".join(names[o] for o in outputs)},)')
-    header = f'def core({", ".join(_atom_names(n))}):\n'
-    kept = compile_source(header + '\n'.join(body) + '\n', 'core')
-    released = compile_source(header + '\n'.join(release_dead(body)) + '\n', 'core')
+    sources = [graph_source(graph, _atom_names(n), outputs, 'core', release=release)
+               for release in (True, False)]
+    released, kept = (compile_source(source, 'core') for source, _ in sources)
+    size = sources[0][1]
     rng = np.random.default_rng(n)
-    row: list = [n, pattern, len(body) - 1]
+    row: list = [n, pattern, size]
     for count, kind in ((176, float), (4 * 176, complex), (10_000, float)):
         angles = rng.uniform(-1.2, 1.2, size=(n + 1, count)).astype(kind)
         atoms = [np.sin(angles[0]), np.cos(angles[0])] + [np.sin(a) for a in angles[1:]] \

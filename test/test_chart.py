@@ -12,7 +12,7 @@ from trailer_planner_ros.core import (Chart, ChartDomainError, ConfigurationErro
                                       PatternError, chart_functions, universal_configuration,
                                       vector_fields)
 from trailer_planner_ros.core.expr import (Derivation, Graph, compile_graph, compile_source,
-                                           emit_assignments, reachable, release_dead)
+                                           graph_source)
 
 CASES = [(branch, flags) for n in range(0, 6)
          for flags in itertools.product([False, True], repeat=n)
@@ -362,13 +362,10 @@ def test_released_intermediates_give_the_same_values_and_a_small_working_set(n):
     # φ and the feedback of an all-singular chart, emitted with and without the dels.
     from trailer_planner_ros.core.chart import _atom_names, _chart_graph
     graph, outputs, _ = _chart_graph(Pattern('tan', (True,) * n))
-    names = {graph.atom(a): a for a in _atom_names(n)}
-    body = emit_assignments(graph, reachable(graph, outputs), names)
-    body.append(f'    return ({", ".join(names[o] for o in outputs)},)')
-    header = f'def f({", ".join(_atom_names(n))}):\n'
-    plain = compile_source(header + '\n'.join(body) + '\n', 'f')
-    released_lines = release_dead(body)
-    released = compile_source(header + '\n'.join(released_lines) + '\n', 'f')
+    kept_source, _ = graph_source(graph, _atom_names(n), outputs, 'f', release=False)
+    released_source, _ = graph_source(graph, _atom_names(n), outputs, 'f')
+    plain, released = compile_source(kept_source, 'f'), compile_source(released_source, 'f')
+    body, released_lines = kept_source.splitlines(), released_source.splitlines()
     rng = np.random.default_rng(n)
     angles = rng.uniform(-1.2, 1.2, size=(n + 1, 64))
     atoms = [np.sin(angles[0]), np.cos(angles[0])] + [np.sin(a) for a in angles[1:]] \

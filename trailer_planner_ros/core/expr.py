@@ -333,20 +333,22 @@ def compile_source(source: str, name: str, namespace: dict | None = None) -> Cal
 
 
 def graph_source(graph: Graph, inputs: Sequence[str], outputs: Sequence[int],
-                 name: str = 'generated') -> tuple[str, int]:
+                 name: str = 'generated', release: bool = True) -> tuple[str, int]:
     """Return straight-line Python for ``outputs`` of the atoms ``inputs``, and its size.
 
     The source defines one function ``name`` whose positional arguments are the atoms
     ``inputs`` and which returns the tuple of ``outputs``; the size is its number of
-    assignments. See :func:`compile_graph`.
+    assignments. With ``release`` (the default) each intermediate is dropped after its
+    last use (:func:`release_dead`); without, the same assignments keep them all, for
+    comparisons. See :func:`compile_graph`.
     """
     names = {graph.atom(n): n for n in inputs}
     lines = emit_assignments(graph, reachable(graph, outputs), names)
     size = len(lines)
     ret = ', '.join(names[o] for o in outputs)
     lines.append(f'    return ({ret}{"," if len(outputs) == 1 else ""})')
-    source = f'def {name}({", ".join(inputs)}):\n' + '\n'.join(release_dead(lines)) + '\n'
-    return source, size
+    body = release_dead(lines) if release else lines
+    return f'def {name}({", ".join(inputs)}):\n' + '\n'.join(body) + '\n', size
 
 
 def compile_graph(graph: Graph, inputs: Sequence[str], outputs: Sequence[int],
